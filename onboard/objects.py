@@ -512,7 +512,7 @@ def import_obj(
         object_id = f"user-{stem}-{mesh.sha256[:8]}"
         if s != (1.0, 1.0, 1.0):
             object_id += "-s" + "x".join(dict.fromkeys(f"{x:g}" for x in s))
-    return _mesh_spec(p, s, object_id=object_id, set_name="user", source=f"user:{p}")
+    return _mesh_spec(p, s, object_id=object_id, set_name="user", source=f"user:{Path(p).name}")
 
 
 # --------------------------------------------------------------------------- primitives

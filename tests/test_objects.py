@@ -363,3 +363,10 @@ def test_a_mesh_resting_on_the_floor_settles_at_its_bbox_height(client):
         p.stepSimulation(physicsClientId=client)
     centre, _ = aabb_center_and_half(client, body)
     assert centre[2] == pytest.approx(cube.bbox_half_extents_m[2], abs=0.004)
+
+
+def test_from_dict_re_roots_a_pybullet_data_mesh_recorded_on_another_machine():
+    spec = complex_catalogue(1, seed=0)[0]
+    d = spec.to_dict()
+    d["mesh_path"] = "/elsewhere/site-packages/pybullet_data/duck_vhacd.obj"
+    assert ObjectSpec.from_dict(d) == spec
