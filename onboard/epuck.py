@@ -271,9 +271,7 @@ def build_epuck(
             body_id, link, p.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0, physicsClientId=c
         )
     for link in (2, 3):
-        p.changeDynamics(
-            body_id, link, lateralFriction=0.0, rollingFriction=0.0, physicsClientId=c
-        )
+        p.changeDynamics(body_id, link, lateralFriction=0.0, rollingFriction=0.0, physicsClientId=c)
     p.changeDynamics(body_id, -1, lateralFriction=0.3, physicsClientId=c)
     return EPuckBody(c, body_id, 0, 1, spec)
 

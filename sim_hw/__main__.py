@@ -1,0 +1,3 @@
+from sim_hw.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,154 @@
+"""The ``sim-hw`` command line (names fixed by DESIGN.md, "Command-line surface")."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from onboard import __version__
+from onboard.cli import emit_json
+from onboard.errors import OnboardError
+from onboard.objects import SET_NAMES
+
+_EXAMPLES_DATASET = """examples:
+  sim-hw dataset --set primitive --objects 4 --out out/prim4
+  sim-hw dataset --set complex --objects 60 --workers 2 --out data/complex
+  sim-hw dataset --set combined --out data/combined --obj ~/scans/chair.obj
+
+An interrupted run resumes where it stopped when started again with the same folder
+and parameters: finished objects are skipped."""
+
+
+def _cmd_selftest(args: argparse.Namespace) -> int:
+    from onboard.epuck import epuck_spec
+    from onboard.physics import PhysicsConfig
+    from sim_hw.selftest import run_selftest
+
+    cfg = PhysicsConfig(timestep_s=args.timestep_s) if args.timestep_s else PhysicsConfig()
+    report = run_selftest(epuck_spec(args.variant), cfg)
+    if args.json:
+        emit_json(report.to_dict())
+    else:
+        print(f"e-puck self-test ({report.variant}, timestep {report.timestep_s:g} s)")
+        for m in report.measurements:
+            flag = "ok  " if m.ok else "FAIL"
+            print(
+                f"  {flag} {m.name:34s} {m.measured:10.4f} {m.unit:8s} "
+                f"spec {m.spec:10.4f}  ({100 * m.rel_error:.2f} %)"
+            )
+        print("all within 5 %" if report.ok else "some measurements are off by more than 5 %")
+    return 0 if report.ok else 1
+
+
+def _cmd_dataset(args: argparse.Namespace) -> int:
+    from onboard.physics import PhysicsConfig
+    from onboard.protocol import ProtocolConfig
+    from sim_hw.dataset import generate
+
+    physics = PhysicsConfig(timestep_s=args.timestep_s) if args.timestep_s else PhysicsConfig()
+    cfg = ProtocolConfig(start_gap_m=args.start_gap_m, physics=physics)
+    report = generate(
+        args.set,
+        args.out,
+        n_objects=args.objects,
+        workers=args.workers,
+        seed=args.seed,
+        config=cfg,
+        robot_variant=args.variant,
+        user_objs=args.obj,
+        csv=not args.no_csv,
+        mcap=not args.no_mcap,
+        progress=not args.quiet,
+    )
+    if args.json:
+        emit_json(report.to_dict())
+    else:
+        print(
+            f"{report.objects_done}/{report.objects_total} objects in {report.out_dir} "
+            f"({report.objects_skipped} already there), {len(report.failures)} failed, "
+            f"{report.wall_s:.1f} s",
+            file=sys.stderr,
+        )
+        for f in report.failures:
+            print(f"  failed: {f['object_id']}: {f['error']}", file=sys.stderr)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sim-hw",
+        description="Emulated e-puck hardware and world (PyBullet): self-test and dataset.",
+    )
+    parser.add_argument("--version", action="version", version=f"sim-hw {__version__}")
+    cmds = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    st = cmds.add_parser(
+        "selftest",
+        help="measure the emulated e-puck against its specification (json)",
+        description="Drive, spin, count steps and read the IR sensors of an emulated "
+        "e-puck; compare each figure with the specification (5 %% tolerance). "
+        "Exit status 1 when a figure is out of tolerance.",
+    )
+    st.add_argument("--variant", default="epuck1", choices=["epuck1", "epuck2"])
+    st.add_argument("--timestep-s", type=float, default=None, help="physics timestep")
+    st.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    st.set_defaults(func=_cmd_selftest)
+
+    ds = cmds.add_parser(
+        "dataset",
+        help="generate the object-interaction dataset (thesis §4.3)",
+        description="Run the 120-run interaction protocol on every object of a set and "
+        "write CSV (robot, object, both, contacts), MCAP and a manifest.",
+        epilog=_EXAMPLES_DATASET,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ds.add_argument("--set", required=True, choices=SET_NAMES, help="object set")
+    ds.add_argument("--out", required=True, help="output folder (created; resumable)")
+    ds.add_argument(
+        "--objects",
+        type=int,
+        default=None,
+        metavar="N",
+        help="number of objects (default: the whole set)",
+    )
+    ds.add_argument("--workers", type=int, default=1, metavar="N", help="worker processes")
+    ds.add_argument("--seed", type=int, default=0, help="catalogue seed (default 0)")
+    ds.add_argument(
+        "--start-gap-m",
+        type=float,
+        default=0.03,
+        help="gap between robot and bounding box at the start (default 0.03)",
+    )
+    ds.add_argument(
+        "--timestep-s",
+        type=float,
+        default=None,
+        help="physics timestep (default 0.005; must divide 0.05)",
+    )
+    ds.add_argument("--variant", default="epuck1", choices=["epuck1", "epuck2"])
+    ds.add_argument(
+        "--obj",
+        action="append",
+        default=[],
+        metavar="PATH",
+        help="add a user OBJ mesh (repeatable)",
+    )
+    ds.add_argument("--no-csv", action="store_true", help="skip the CSV logs")
+    ds.add_argument("--no-mcap", action="store_true", help="skip the MCAP logs")
+    ds.add_argument("--quiet", action="store_true", help="no progress bar")
+    ds.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    ds.set_defaults(func=_cmd_dataset)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except OnboardError as exc:
+        print(f"sim-hw: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sim-hw: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,254 @@
+"""``sim-hw dataset``: the object-interaction dataset of thesis §4.3.
+
+Runs the protocol (:mod:`onboard.protocol`) on every object of a catalogue set in
+worker processes and writes the logs in the format of :mod:`onboard.dataset`.
+
+* Resumable: an object whose ``object.json`` exists is skipped; the manifest is
+  rewritten atomically after every object, so an interrupted run loses at most the
+  objects in flight.
+* Deterministic: an object's logs depend only on its spec and the protocol parameters
+  (each object is simulated in a fresh physics world), not on the number of workers
+  or the order in which they finish.
+* Bad objects do not stop the run: an object that fails to load or to simulate is
+  listed under ``failures`` in the manifest with its error, and the others carry on.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+from collections.abc import Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from onboard import __version__
+from onboard.dataset import FORMAT_VERSION, MANIFEST, OBJECT_JSON, OBJECTS_DIR, write_object
+from onboard.epuck import EPuckSpec, epuck_spec
+from onboard.errors import ConfigError, OnboardError, OutputError
+from onboard.objects import ObjectSpec, catalogue, import_obj
+from onboard.protocol import ProtocolConfig, run_protocol
+
+__all__ = ["DatasetReport", "generate"]
+
+
+@dataclass(frozen=True)
+class DatasetReport:
+    out_dir: str
+    set_name: str
+    objects_total: int
+    objects_done: int
+    objects_skipped: int
+    failures: list[dict[str, Any]]
+    wall_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def _versions() -> dict[str, str]:
+    import numpy
+    import pybullet
+
+    return {
+        "onboard": __version__,
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "pybullet_api": str(pybullet.getAPIVersion()),
+    }
+
+
+def _check_writable(out: Path) -> None:
+    try:
+        (out / OBJECTS_DIR).mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test-{os.getpid()}"
+        probe.write_text("ok")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(
+            f"cannot write the dataset here ({exc.strerror or exc})",
+            subject=str(out),
+            hint="choose a folder you can write to with --out",
+        ) from None
+
+
+def _work(
+    spec: ObjectSpec, config: ProtocolConfig, robot: EPuckSpec, out: str, csv: bool, mcap: bool
+) -> dict[str, Any]:
+    """One object in a worker process. Returns a result record; never raises."""
+    t0 = time.perf_counter()
+    try:
+        result = run_protocol(spec, config, robot)
+        sim_s = time.perf_counter() - t0
+        write_object(
+            out,
+            spec.to_dict(),
+            result,
+            csv=csv,
+            mcap=mcap,
+            extra={"robot": robot.variant},
+        )
+        return {
+            "object_id": spec.object_id,
+            "ok": True,
+            "simulate_s": round(sim_s, 3),
+            "total_s": round(time.perf_counter() - t0, 3),
+        }
+    except OnboardError as exc:
+        return {"object_id": spec.object_id, "ok": False, "error": str(exc)}
+    except Exception as exc:  # a worker must report, not die: the run carries on
+        return {
+            "object_id": spec.object_id,
+            "ok": False,
+            "error": f"{type(exc).__name__}: {exc}",
+        }
+
+
+def _write_manifest(out: Path, manifest: dict[str, Any]) -> None:
+    tmp = out / (MANIFEST + ".tmp")
+    tmp.write_text(json.dumps(manifest, indent=1))
+    os.replace(tmp, out / MANIFEST)
+
+
+def generate(
+    set_name: str,
+    out_dir: str | Path,
+    *,
+    n_objects: int | None = None,
+    workers: int = 1,
+    seed: int = 0,
+    config: ProtocolConfig | None = None,
+    robot_variant: str = "epuck1",
+    user_objs: Sequence[str] = (),
+    csv: bool = True,
+    mcap: bool = True,
+    progress: bool = True,
+) -> DatasetReport:
+    """Generate (or resume) a dataset; see the module docstring."""
+    t_start = time.perf_counter()
+    cfg = config or ProtocolConfig()
+    robot = epuck_spec(robot_variant)
+    if workers < 1:
+        raise ConfigError(f"--workers {workers}", subject="workers", hint="use 1 or more")
+    if n_objects is not None and n_objects < 1:
+        raise ConfigError(f"--objects {n_objects}", subject="objects", hint="use 1 or more")
+    out = Path(out_dir)
+    _check_writable(out)
+
+    specs = list(catalogue(set_name, n_objects, seed))
+    failures: list[dict[str, Any]] = []
+    for path in user_objs:
+        try:
+            specs.append(import_obj(path))
+        except OnboardError as exc:
+            failures.append({"object_id": str(path), "stage": "load", "error": str(exc)})
+
+    params = {
+        "format_version": FORMAT_VERSION,
+        "set": set_name,
+        "seed": seed,
+        "objects_requested": n_objects,
+        "protocol": cfg.to_dict(),
+        "robot": robot.__dict__ | {"ir_angles_rad": list(robot.ir_angles_rad)},
+    }
+    mpath = out / MANIFEST
+    if mpath.exists():
+        old = json.loads(mpath.read_text())
+        for key in ("format_version", "set", "seed", "protocol", "robot"):
+            if json.dumps(old.get(key), sort_keys=True) != json.dumps(
+                json.loads(json.dumps(params[key])), sort_keys=True
+            ):
+                raise ConfigError(
+                    f"the folder holds a dataset made with another {key}",
+                    subject=str(mpath),
+                    hint="resume with the same parameters, or choose another --out",
+                )
+    done_ids = {
+        s.object_id for s in specs if (out / OBJECTS_DIR / s.object_id / OBJECT_JSON).exists()
+    }
+    todo = [s for s in specs if s.object_id not in done_ids]
+    records: dict[str, dict[str, Any]] = {}
+    if mpath.exists():
+        for o in json.loads(mpath.read_text()).get("objects", []):
+            if o["object_id"] in done_ids:
+                records[o["object_id"]] = o
+
+    def manifest() -> dict[str, Any]:
+        objs = []
+        for s in specs:
+            rec = records.get(s.object_id, {})
+            status = "done" if s.object_id in done_ids else rec.get("status", "pending")
+            objs.append(
+                {
+                    "object_id": s.object_id,
+                    "status": status,
+                    "kind": s.kind,
+                    "set": s.set_name,
+                    "mass_kg": s.mass_kg,
+                    **{k: v for k, v in rec.items() if k not in ("object_id", "status")},
+                }
+            )
+        return {
+            **params,
+            "versions": _versions(),
+            "generator": "sim-hw dataset",
+            "objects": objs,
+            "failures": failures,
+            "updated_unix_s": round(time.time(), 3),
+        }
+
+    _write_manifest(out, manifest())
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=len(specs), initial=len(done_ids), unit="obj", desc=f"{set_name}", file=sys.stderr
+        )
+
+    def finish(rec: dict[str, Any]) -> None:
+        oid = rec["object_id"]
+        if rec["ok"]:
+            done_ids.add(oid)
+            records[oid] = {
+                "status": "done",
+                "simulate_s": rec["simulate_s"],
+                "total_s": rec["total_s"],
+            }
+        else:
+            records[oid] = {"status": "failed"}
+            failures.append({"object_id": oid, "stage": "protocol", "error": rec["error"]})
+        _write_manifest(out, manifest())
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(failed=len(failures))
+
+    try:
+        if workers == 1 or len(todo) <= 1:
+            for s in todo:
+                finish(_work(s, cfg, robot, str(out), csv, mcap))
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                pending: set[Future] = {
+                    pool.submit(_work, s, cfg, robot, str(out), csv, mcap) for s in todo
+                }
+                while pending:
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in finished:
+                        finish(f.result())
+    finally:
+        if bar is not None:
+            bar.close()
+    return DatasetReport(
+        out_dir=str(out),
+        set_name=set_name,
+        objects_total=len(specs),
+        objects_done=len(done_ids),
+        objects_skipped=len(specs) - len(todo),
+        failures=failures,
+        wall_s=round(time.perf_counter() - t_start, 3),
+    )
