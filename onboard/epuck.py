@@ -94,6 +94,9 @@ class EPuckSpec:
     wheel_spin_inertia_kg_m2: float = 2.5e-5
     caster_radius_m: float = 0.003
     caster_offset_x_m: float = 0.025
+    # The casters clear the ground by 1 mm when the robot is level: the weight rests on
+    # the wheels (full traction) and a caster touches only when the robot pitches.
+    caster_clearance_m: float = 0.001
     ir_radius_m: float = 0.035
     ir_height_m: float = 0.034
     ir_angles_rad: tuple[float, ...] = IR_ANGLES_RAD
@@ -225,7 +228,7 @@ def build_epuck(
         p.GEOM_SPHERE, radius=spec.caster_radius_m, physicsClientId=c
     )
     half_track = spec.wheel_separation_m / 2.0
-    caster_z = spec.caster_radius_m - axle_z
+    caster_z = spec.caster_radius_m - axle_z + spec.caster_clearance_m
     link_positions = [
         (0.0, half_track, 0.0),
         (0.0, -half_track, 0.0),
