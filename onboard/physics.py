@@ -5,12 +5,12 @@ onboard imagination all start from :class:`PhysicsWorld`: a PyBullet client in D
 mode with gravity, a flat ground and the solver settings below.
 
 Timestep. PyBullet's default is 1/240 s. Here it is 1/200 s (5 ms): ten substeps per
-50 ms log sample of the protocol, so samples fall exactly on step boundaries. The e-puck
-crosses 0.64 mm per step at its maximum speed, well under its smallest contact feature
-(a 3 mm caster), and 10 solver iterations keep the wheel/ground contact stable; measured
-against 1/1000 s in ``tests/test_physics.py``, the distance driven in one second
-differs by less than 1 %. A coarser step (1/100 s) made wheel contact jitter visibly
-and a finer one costs proportionally more wall time for no measurable gain.
+50 ms log sample of the protocol, so samples fall exactly on step boundaries, and 17 %
+fewer steps than the default. Measured against 1/1000 s (``tests/test_physics.py``):
+the distance driven in one second at full speed agrees to 0.1 %, the displacement of a
+box pushed head-on for 10 s to 4 % (0.364 m against 0.377 m; 1/240 s gives 0.368 m,
+1/100 s 0.343 m, 9 % short). Ten solver iterations (PyBullet's default is 50) keep the
+wheel/ground contact stable at this step and cost a third of the time.
 """
 
 from __future__ import annotations
