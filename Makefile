@@ -16,7 +16,8 @@ install: $(STAMP)
 
 # The main job on its embedded default.
 demo: $(STAMP)
-	$(BIN)/sim-hw dataset --set primitive --objects 4 --out out/dataset-demo
+	$(BIN)/sim-hw dataset --set primitive --objects 4 --workers 2 --png --out out/dataset-demo
+	@echo "dataset in out/dataset-demo: manifest.json, objects/*/trajectories.png"
 
 test: $(STAMP)
 	$(BIN)/ruff check .

@@ -59,6 +59,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
         user_objs=args.obj,
         csv=not args.no_csv,
         mcap=not args.no_mcap,
+        png=args.png,
         progress=not args.quiet,
     )
     if args.json:
@@ -136,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ds.add_argument("--no-csv", action="store_true", help="skip the CSV logs")
     ds.add_argument("--no-mcap", action="store_true", help="skip the MCAP logs")
+    ds.add_argument(
+        "--png", action="store_true", help="draw each object's pushes (trajectories.png)"
+    )
     ds.add_argument("--quiet", action="store_true", help="no progress bar")
     ds.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     ds.set_defaults(func=_cmd_dataset)

@@ -77,14 +77,20 @@ def _check_writable(out: Path) -> None:
 
 
 def _work(
-    spec: ObjectSpec, config: ProtocolConfig, robot: EPuckSpec, out: str, csv: bool, mcap: bool
+    spec: ObjectSpec,
+    config: ProtocolConfig,
+    robot: EPuckSpec,
+    out: str,
+    csv: bool,
+    mcap: bool,
+    png: bool,
 ) -> dict[str, Any]:
     """One object in a worker process. Returns a result record; never raises."""
     t0 = time.perf_counter()
     try:
         result = run_protocol(spec, config, robot)
         sim_s = time.perf_counter() - t0
-        write_object(
+        folder = write_object(
             out,
             spec.to_dict(),
             result,
@@ -92,6 +98,12 @@ def _work(
             mcap=mcap,
             extra={"robot": robot.variant},
         )
+        if png:
+            from onboard.dataset import open_dataset
+            from sim_hw.plots import plot_object
+
+            log = open_dataset(out).load(spec.object_id)
+            plot_object(log, folder / "trajectories.png")
         return {
             "object_id": spec.object_id,
             "ok": True,
@@ -126,6 +138,7 @@ def generate(
     user_objs: Sequence[str] = (),
     csv: bool = True,
     mcap: bool = True,
+    png: bool = False,
     progress: bool = True,
 ) -> DatasetReport:
     """Generate (or resume) a dataset; see the module docstring."""
@@ -230,11 +243,11 @@ def generate(
     try:
         if workers == 1 or len(todo) <= 1:
             for s in todo:
-                finish(_work(s, cfg, robot, str(out), csv, mcap))
+                finish(_work(s, cfg, robot, str(out), csv, mcap, png))
         else:
             with ProcessPoolExecutor(max_workers=workers) as pool:
                 pending: set[Future] = {
-                    pool.submit(_work, s, cfg, robot, str(out), csv, mcap) for s in todo
+                    pool.submit(_work, s, cfg, robot, str(out), csv, mcap, png) for s in todo
                 }
                 while pending:
                     finished, pending = wait(pending, return_when=FIRST_COMPLETED)
