@@ -149,6 +149,15 @@ def generate(
         raise ConfigError(f"--workers {workers}", subject="workers", hint="use 1 or more")
     if n_objects is not None and n_objects < 1:
         raise ConfigError(f"--objects {n_objects}", subject="objects", hint="use 1 or more")
+    if png:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            raise ConfigError(
+                "--png needs matplotlib, which is not installed",
+                subject="png",
+                hint="pip install 'onboard[research]', or leave out --png",
+            ) from None
     out = Path(out_dir)
     _check_writable(out)
 
