@@ -94,7 +94,7 @@ class SearchConfig:
 
     transpositions: bool = True  # TTS (True) or plain UCT on a tree (False)
     exploration: float = 0.5  # C in UCT
-    recall_weight: float = 1.0  # R in EBUCT (no effect without an experience provider)
+    recall_weight: float = 0.5  # R in EBUCT (no effect without an experience provider)
     horizon: int = 10  # rollout steps after the new node (0: score the node itself)
     rollout: Literal["random", "greedy"] = "random"
     rollout_epsilon: float = 0.25  # for "greedy": probability of a random step instead
