@@ -1,0 +1,398 @@
+"""``onboard bench puzzle``: UCT against TTS against EBTTS on random 8-puzzles (thesis §3.1).
+
+For each optimal depth, ``--instances`` random solvable puzzles of exactly that depth
+(exact depths from a breadth-first search from the goal) are given to each algorithm at
+the same budget (``--budget-s`` wall seconds and/or ``--iterations``), one at a time on
+one core. Reported per depth and algorithm: the success rate, the medians of the
+iterations and of the wall time to the first solution, and the plan length against the
+optimal; per instance the start state and every plan's moves, so anyone can replay them.
+
+EBTTS gets a memory of *other* solved puzzles: ``--memory-puzzles`` random puzzles at the
+same depths, none of them a benchmark instance, each solved beforehand by TTS (an
+iteration budget, so the memory is the same on every machine); a solution whose path
+passes through a benchmark start is left out, so no memory holds a benchmark instance.
+
+Medians of "iterations to first solution" over instances some runs did not solve count
+an unsolved run as solved at +∞; when that makes a median infinite the run's iteration
+count is a lower bound, and the table shows ">".
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from typing import Any
+
+from onboard.errors import ConfigError
+
+ALGORITHMS = ("uct", "tts", "ebtts")
+DEFAULT_DEPTHS = (8, 12, 16, 20)
+MEMORY_ITERATIONS = 20_000  # per memory puzzle; TTS solves depth <= 20 well within it
+
+
+def _depth_list(text: str) -> list[int]:
+    depths = []
+    for part in text.replace(" ", "").split(","):
+        if not part:
+            continue
+        try:
+            depths.append(int(part))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a depth: {part!r}") from None
+    return depths
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "puzzle",
+        help="UCT vs TTS vs EBTTS on random solvable 8-puzzles (json)",
+        description=(
+            "Random solvable 8-puzzles at several optimal depths; per algorithm the success "
+            "rate at equal budgets, iterations and wall time to the first solution (medians) "
+            "and plan length against the optimal. Progress on stderr; with --json one JSON "
+            "document on stdout."
+        ),
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    p.add_argument("--instances", type=int, default=10, help="puzzles per depth (default 10)")
+    p.add_argument("--seed", type=int, default=0, help="seed of instances and searches")
+    p.add_argument(
+        "--depth",
+        type=_depth_list,
+        action="append",
+        metavar="D[,D...]",
+        help="optimal depth(s), repeatable or comma-separated (default 8,12,16,20)",
+    )
+    p.add_argument(
+        "--budget-s",
+        type=float,
+        default=None,
+        help="wall-clock budget per search in seconds (default 1; none if only --iterations)",
+    )
+    p.add_argument("--iterations", type=int, default=None, help="iteration budget per search")
+    p.add_argument(
+        "--algorithms",
+        default=",".join(ALGORITHMS),
+        help="comma-separated subset of uct,tts,ebtts (default all)",
+    )
+    p.add_argument(
+        "--memory-puzzles",
+        type=int,
+        default=100,
+        help="other puzzles solved by TTS beforehand to form EBTTS's memory (default 100)",
+    )
+    p.add_argument(
+        "--moves", type=int, default=31, help="move budget (the resource) per puzzle (default 31)"
+    )
+    p.add_argument(
+        "--stop-on-goal",
+        action="store_true",
+        help="stop each search at its first solution (faster; plans are not improved)",
+    )
+    p.set_defaults(func=run)
+
+
+def _validate(args: argparse.Namespace) -> tuple[list[int], list[str], float | None]:
+    from onboard.planning.puzzle import MAX_DEPTH, distance_table
+
+    depths = [d for group in (args.depth or [list(DEFAULT_DEPTHS)]) for d in group]
+    if not depths:
+        raise ConfigError("no depth given", subject="--depth", hint="e.g. --depth 8,12,16")
+    for d in depths:
+        if not 0 <= d <= MAX_DEPTH:
+            raise ConfigError(
+                f"optimal depth {d} is impossible",
+                subject="--depth",
+                hint=f"8-puzzles have optimal depths 0..{MAX_DEPTH}",
+            )
+    depths = list(dict.fromkeys(depths))  # keep order, drop repeats
+    if args.instances < 1:
+        raise ConfigError(f"{args.instances} instances", subject="--instances", hint="use >= 1")
+    if args.iterations is not None and args.iterations < 1:
+        raise ConfigError(f"{args.iterations} iterations", subject="--iterations", hint="use >= 1")
+    budget_s = args.budget_s
+    if budget_s is None and args.iterations is None:
+        budget_s = 1.0
+    if budget_s is not None and not (math.isfinite(budget_s) and budget_s > 0):
+        raise ConfigError(f"budget {budget_s} s", subject="--budget-s", hint="use a positive time")
+    if args.memory_puzzles < 0:
+        raise ConfigError(f"{args.memory_puzzles}", subject="--memory-puzzles", hint="use >= 0")
+    if not 0 <= args.moves <= 1000:
+        raise ConfigError(f"{args.moves} moves", subject="--moves", hint="use 0..1000")
+    algorithms = [a.strip() for a in args.algorithms.split(",") if a.strip()]
+    for a in algorithms:
+        if a not in ALGORITHMS:
+            raise ConfigError(
+                f"unknown algorithm {a!r}", subject="--algorithms", hint="uct,tts,ebtts"
+            )
+    if not algorithms:
+        raise ConfigError("no algorithm given", subject="--algorithms", hint="uct,tts,ebtts")
+    table = distance_table()
+    for d in depths:
+        available = sum(1 for v in table.values() if v == d)
+        if args.instances > available:
+            raise ConfigError(
+                f"only {available} puzzles have optimal depth {d}",
+                subject="--instances",
+                hint=f"use --instances {available} or fewer with this depth",
+            )
+    return depths, algorithms, budget_s
+
+
+def _median(values: list[float]) -> float | None:
+    """Median, None when empty; +inf entries (unsolved) count as larger than any other."""
+    if not values:
+        return None
+    return float(statistics.median(sorted(values)))
+
+
+def _build_memory(args, depths, instances, bar) -> tuple[Any, dict[str, Any]]:
+    from onboard.planning import Budget, SearchConfig, search
+    from onboard.planning.puzzle import EightPuzzle, PuzzleMemory, random_puzzles, replay
+
+    memory = PuzzleMemory()
+    banned = {s for batch in instances.values() for s in batch}
+    t0 = time.perf_counter()
+    per_depth = [args.memory_puzzles // len(depths)] * len(depths)
+    for i in range(args.memory_puzzles % len(depths)):
+        per_depth[i] += 1
+    solved = unsolved = dropped = 0
+    for k, (depth, count) in enumerate(zip(depths, per_depth, strict=True)):
+        if count == 0:
+            continue
+        starts = random_puzzles(depth, count, seed=args.seed * 7919 + 100_003 + k, exclude=banned)
+        for j, start in enumerate(starts):
+            config = SearchConfig(seed=args.seed + 50_000 + 1000 * k + j, stop_on_goal=True)
+            out = search(
+                EightPuzzle(start, moves=args.moves), Budget(iterations=MEMORY_ITERATIONS), config
+            )
+            bar.update(1)
+            if not out.solved:
+                unsolved += 1
+                continue
+            if banned.intersection(replay(start, out.plan.action_names)):
+                dropped += 1
+                continue
+            memory.add_solution(start, out.plan.action_names)
+            solved += 1
+    info = {
+        **memory.to_json(),
+        "puzzles": args.memory_puzzles,
+        "unsolved": unsolved,
+        "dropped_through_benchmark_start": dropped,
+        "solver": f"tts, {MEMORY_ITERATIONS} iterations, stop at first solution",
+        "build_s": time.perf_counter() - t0,
+    }
+    return memory, info
+
+
+def _run_one(algorithm, start, args, budget, seed, memory) -> dict[str, Any]:
+    from onboard.planning import SearchConfig, search
+    from onboard.planning.puzzle import EightPuzzle
+
+    config = SearchConfig(
+        seed=seed, transpositions=algorithm != "uct", stop_on_goal=args.stop_on_goal
+    )
+    out = search(
+        EightPuzzle(start, moves=args.moves),
+        budget,
+        config,
+        experience=memory if algorithm == "ebtts" else None,
+    )
+    st = out.stats
+    return {
+        "solved": out.solved,
+        "plan": "".join(out.plan.action_names) if out.solved else None,
+        "plan_length": len(out.plan) if out.solved else None,
+        "first_solution_iteration": st.first_solution_iteration,
+        "first_solution_s": st.first_solution_s,
+        "iterations": st.iterations,
+        "elapsed_s": st.elapsed_s,
+        "nodes": st.nodes,
+        "apply_calls": st.apply_calls,
+        "transpositions": st.transpositions,
+        "transplants": st.transplants,
+        "stopped_by": st.stopped_by,
+    }
+
+
+def _summarise(runs: list[dict[str, Any]], optimal: list[int]) -> dict[str, Any]:
+    solved = [r for r in runs if r["solved"]]
+    first_iter = [float(r["first_solution_iteration"]) if r["solved"] else math.inf for r in runs]
+    first_s = [float(r["first_solution_s"]) if r["solved"] else math.inf for r in runs]
+    med_iter = _median(first_iter)
+    censored = med_iter is not None and math.isinf(med_iter)
+    if censored:  # lower bound: unsolved runs count as solved on their last iteration
+        med_iter = _median([float(r["first_solution_iteration"] or r["iterations"]) for r in runs])
+    med_s = _median(first_s)
+    excess = [r["plan_length"] - opt for r, opt in zip(runs, optimal, strict=True) if r["solved"]]
+    ips = [r["iterations"] / r["elapsed_s"] for r in runs if r["elapsed_s"] > 0]
+    return {
+        "instances": len(runs),
+        "solved": len(solved),
+        "success_rate": len(solved) / len(runs),
+        "median_first_solution_iterations": med_iter,
+        "median_first_solution_iterations_is_lower_bound": censored,
+        "median_first_solution_s": None if med_s is None or math.isinf(med_s) else med_s,
+        "median_plan_excess_moves": _median([float(x) for x in excess]),
+        "optimal_plans": sum(1 for x in excess if x == 0),
+        "median_iterations_per_s": _median(ips),
+    }
+
+
+def _targets(summary, depths, algorithms, budget_s) -> list[dict[str, Any]]:
+    targets: list[dict[str, Any]] = []
+    le20 = [d for d in depths if d <= 20]
+    if "tts" in algorithms and le20:
+        ok = all(
+            summary[str(d)]["tts"]["solved"] == summary[str(d)]["tts"]["instances"] for d in le20
+        )
+        targets.append(
+            {
+                "target": "TTS solves every instance of optimal depth <= 20 within 1 s",
+                "budget_s": budget_s,
+                "met": ok and budget_s is not None and budget_s <= 1.0,
+                "detail": {str(d): summary[str(d)]["tts"]["success_rate"] for d in le20},
+            }
+        )
+    for better, worse, factor, text in (
+        ("tts", "uct", 1 / 3, "TTS needs at most a third of UCT's iterations to first solution"),
+        ("ebtts", "tts", 1.0, "EBTTS needs fewer iterations to first solution than TTS"),
+    ):
+        if better not in algorithms or worse not in algorithms:
+            continue
+        detail = {}
+        met = True
+        for d in depths:
+            b = summary[str(d)][better]
+            w = summary[str(d)][worse]
+            mb, mw = b["median_first_solution_iterations"], w["median_first_solution_iterations"]
+            if mb is None or mw is None or b["median_first_solution_iterations_is_lower_bound"]:
+                detail[str(d)] = None
+                met = False
+                continue
+            ratio = mb / mw  # an upper bound when the worse median is censored
+            detail[str(d)] = {
+                "ratio": ratio,
+                "ratio_is_upper_bound": w["median_first_solution_iterations_is_lower_bound"],
+            }
+            met = met and (ratio <= factor if factor < 1 else ratio < factor)
+        targets.append({"target": text, "met": met, "ratio_by_depth": detail})
+    return targets
+
+
+def _table(doc: dict[str, Any]) -> str:
+    lines = []
+    cfg = doc["config"]
+    budget = f"{cfg['budget_s']} s" if cfg["budget_s"] is not None else "no deadline"
+    if cfg["iterations"] is not None:
+        budget += f", {cfg['iterations']} iterations"
+    lines.append(
+        f"8-puzzle, {cfg['instances']} instances per depth, budget {budget}, seed {cfg['seed']}"
+    )
+    lines.append(
+        f"{'depth':>5} {'algo':>6} {'solved':>7} {'iter→1st':>9} {'ms→1st':>8} "
+        f"{'excess':>6} {'opt':>4} {'iter/s':>7}"
+    )
+    for depth, by_algo in doc["summary"].items():
+        for algo, s in by_algo.items():
+            it = s["median_first_solution_iterations"]
+            bound = ">" if s["median_first_solution_iterations_is_lower_bound"] else ""
+            it_text = "-" if it is None else f"{bound}{it:.0f}"
+            ms = s["median_first_solution_s"]
+            ms_text = "-" if ms is None else f"{1000 * ms:.0f}"
+            ex = s["median_plan_excess_moves"]
+            ex_text = "-" if ex is None else f"+{ex:g}"
+            ips = s["median_iterations_per_s"] or 0.0
+            lines.append(
+                f"{depth:>5} {algo:>6} {s['solved']:>3}/{s['instances']:<3} {it_text:>9} "
+                f"{ms_text:>8} {ex_text:>6} {s['optimal_plans']:>4} {ips:>7.0f}"
+            )
+    lines.append("")
+    for t in doc["targets"]:
+        lines.append(f"[{'met' if t['met'] else 'MISSED'}] {t['target']}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from onboard.planning import Budget
+    from onboard.planning.puzzle import distance_table, format_state, optimal_moves, random_puzzles
+
+    depths, algorithms, budget_s = _validate(args)
+    distance_table()  # build the BFS table before any timing
+    budget = Budget(iterations=args.iterations, time_s=budget_s)
+    instances = {d: random_puzzles(d, args.instances, seed=args.seed * 1009 + d) for d in depths}
+    total = len(depths) * args.instances * len(algorithms)
+    with_memory = "ebtts" in algorithms
+    memory, memory_info = None, None
+    with tqdm(
+        total=total + (args.memory_puzzles if with_memory else 0),
+        desc="bench puzzle",
+        unit="search",
+        file=sys.stderr,
+        mininterval=1.0,
+    ) as bar:
+        if with_memory:
+            bar.set_postfix_str("memory")
+            memory, memory_info = _build_memory(args, depths, instances, bar)
+        per_instance = []
+        summary: dict[str, dict[str, Any]] = {}
+        for d in depths:
+            runs: dict[str, list[dict[str, Any]]] = {a: [] for a in algorithms}
+            optimal = []
+            for i, start in enumerate(instances[d]):
+                best = optimal_moves(start)
+                optimal.append(len(best))
+                record = {
+                    "depth": d,
+                    "start": format_state(start),
+                    "optimal_length": len(best),
+                    "optimal_plan": "".join(best),
+                    "runs": {},
+                }
+                for algo in algorithms:
+                    bar.set_postfix_str(f"depth {d} {algo}")
+                    result = _run_one(algo, start, args, budget, args.seed * 1_000_003 + i, memory)
+                    runs[algo].append(result)
+                    record["runs"][algo] = result
+                    bar.update(1)
+                per_instance.append(record)
+            summary[str(d)] = {a: _summarise(runs[a], optimal) for a in algorithms}
+    doc = {
+        "benchmark": "puzzle",
+        "config": {
+            "depths": depths,
+            "instances": args.instances,
+            "seed": args.seed,
+            "budget_s": budget_s,
+            "iterations": args.iterations,
+            "algorithms": algorithms,
+            "moves": args.moves,
+            "stop_on_goal": args.stop_on_goal,
+            "search": "SearchConfig defaults (onboard.planning.search)",
+        },
+        "machine": {
+            "python": platform.python_version(),
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "note": "one search at a time on one core; other load on the machine adds noise",
+        },
+        "memory": memory_info,
+        "summary": summary,
+        "targets": _targets(summary, depths, algorithms, budget_s),
+        "instances": per_instance,
+    }
+    if args.json:
+        from onboard.cli import emit_json
+
+        emit_json(doc)
+    else:
+        print(_table(doc))
+    return 0
