@@ -10,7 +10,8 @@ casters.
 The thesis used V-REP's default e-puck (§4.3); this is the PyBullet equivalent. Choices
 the sources leave open, and why:
 
-* Mass split: body 130 g (110 g on the e-puck2) and 10 g per wheel, so the totals match.
+* Mass split: 10 g per wheel, 1 g per caster, the rest (128 g; e-puck2 108 g) in the
+  body, so the totals match.
 * Wheels are cylinders 4 mm wide with friction 1.0; the two casters are spheres on
   separate links with almost no friction, so the robot rides on its wheels and casters
   like the real one and does not drag its body.
@@ -93,6 +94,7 @@ class EPuckSpec:
     # own 2e-6 kg·m². Also what keeps the wheel/ground contact solve stable at 5 ms.
     wheel_spin_inertia_kg_m2: float = 2.5e-5
     caster_radius_m: float = 0.003
+    caster_mass_kg: float = 0.001
     caster_offset_x_m: float = 0.025
     # The casters clear the ground by 1 mm when the robot is level: the weight rests on
     # the wheels (full traction) and a caster touches only when the robot pitches.
@@ -127,7 +129,7 @@ class EPuckSpec:
 
     @property
     def body_mass_kg(self) -> float:
-        return self.mass_kg - 2.0 * self.wheel_mass_kg
+        return self.mass_kg - 2.0 * (self.wheel_mass_kg + self.caster_mass_kg)
 
     def clamp_steps_per_s(self, steps_per_s: float) -> float:
         """Clamp a wheel command to the motor's maximum, as the firmware does."""
@@ -242,7 +244,12 @@ def build_epuck(
         basePosition=(position_xy_m[0], position_xy_m[1], ground_z_m + axle_z),
         baseOrientation=p.getQuaternionFromEuler((0.0, 0.0, yaw_rad)),
         baseInertialFramePosition=(0.0, 0.0, 0.0),
-        linkMasses=[spec.wheel_mass_kg, spec.wheel_mass_kg, 0.001, 0.001],
+        linkMasses=[
+            spec.wheel_mass_kg,
+            spec.wheel_mass_kg,
+            spec.caster_mass_kg,
+            spec.caster_mass_kg,
+        ],
         linkCollisionShapeIndices=[wheel_col, wheel_col, caster_col, caster_col],
         linkVisualShapeIndices=[wheel_vis, wheel_vis, -1, -1],
         linkPositions=link_positions,

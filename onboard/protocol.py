@@ -105,6 +105,29 @@ class ProtocolConfig:
     out_faces: tuple[int, ...] = (0, 1, 2, 3)
     share_settle: bool = True
 
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` for parameters the protocol cannot run with."""
+        from onboard.errors import ConfigError
+
+        def bad(name: str, value: object, hint: str) -> ConfigError:
+            return ConfigError(f"{name} = {value!r}", subject="protocol", hint=hint)
+
+        if not (math.isfinite(self.start_gap_m) and self.start_gap_m > 0.0):
+            raise bad("start_gap_m", self.start_gap_m, "the robot must start outside the object")
+        if not (0.0 <= self.still_s < self.duration_s):
+            raise bad("still_s", self.still_s, "must lie in [0, duration_s)")
+        if not (self.physics.timestep_s > 0.0 and self.sample_period_s > 0.0):
+            raise bad("timestep_s", self.physics.timestep_s, "timesteps must be positive")
+        self.substeps  # noqa: B018 - raises for a timestep that does not divide the period
+        still = self.still_s / self.sample_period_s
+        if abs(still - round(still)) > 1e-9:
+            raise bad("still_s", self.still_s, "must be a whole number of sample periods")
+        for name, idx, n in (("down_faces", self.down_faces, 6), ("out_faces", self.out_faces, 4)):
+            if not idx or any(not 0 <= i < n for i in idx) or len(set(idx)) != len(idx):
+                raise bad(name, idx, f"distinct indices in 0..{n - 1}")
+        if not self.offsets:
+            raise bad("offsets", self.offsets, "at least one offset")
+
     @property
     def n_samples(self) -> int:
         return round(self.duration_s / self.sample_period_s) + 1
@@ -213,6 +236,7 @@ class RunResult:
     samples: np.ndarray  # (n_samples, 2, len(FIELDS)) float64
     contact: np.ndarray  # (n_samples,) bool
     shared_settle: bool
+    still_index: int  # the sample at which the wheels start (t = still_s)
 
     @property
     def contact_sample_indices(self) -> np.ndarray:
@@ -221,7 +245,8 @@ class RunResult:
     @property
     def object_displacement_m(self) -> float:
         """Planar distance the object moved between the end of the still phase and 15 s."""
-        return float(np.hypot(*(self.samples[-1, 1, :2] - self.samples[0, 1, :2])))
+        start = self.samples[self.still_index, 1, :2]
+        return float(np.hypot(*(self.samples[-1, 1, :2] - start)))
 
 
 @dataclass
@@ -276,6 +301,27 @@ def _transform_robot_log(settle: np.ndarray, xy: tuple[float, float], yaw: float
     return out
 
 
+@dataclass
+class _Settle:
+    """The shared still phase of one down face: saved state and the two logs."""
+
+    state_id: int
+    robot_log: np.ndarray  # (still_index + 1, FIELDS), robot parked at the origin facing +x
+    object_log: np.ndarray  # (still_index + 1, FIELDS)
+    robot_pose: tuple  # settled (position, orientation) of the parked robot
+    swept_lo: np.ndarray  # swept AABB of the object while settling
+    swept_hi: np.ndarray
+    handles: tuple  # (object body id, EPuckBody)
+
+    def clear_of(self, g: RunGeometry, robot: EPuckSpec) -> bool:
+        """True when the settling object never came near this run's start pose."""
+        r = robot.body_radius_m + 0.005
+        x, y = g.robot_xy_m
+        cx = min(max(x, self.swept_lo[0]), self.swept_hi[0])
+        cy = min(max(y, self.swept_lo[1]), self.swept_hi[1])
+        return (cx - x) ** 2 + (cy - y) ** 2 >= r * r
+
+
 class _ProtocolWorld:
     """One object with one robot in a :class:`PhysicsWorld`, for the runs of one object."""
 
@@ -288,6 +334,9 @@ class _ProtocolWorld:
         self.robot_spec = robot
         self.world = PhysicsWorld(config.physics).open()
         self.steps = 0
+        self.n = config.n_samples
+        self.still_index = round(config.still_s / config.sample_period_s)
+        self.times = np.arange(self.n) * config.sample_period_s
 
     def close(self) -> None:
         self.world.close()
@@ -301,49 +350,96 @@ class _ProtocolWorld:
         rob = build_epuck(c, self.robot_spec, robot_xy, yaw)
         return obj, rob
 
-    def simulate(
-        self,
-        obj: int,
-        rob,
-        samples: np.ndarray,
-        contact: np.ndarray,
-        first: int,
-        last: int,
-        check_contact: bool,
-    ) -> None:
-        """Fill samples ``first..last`` (inclusive), stepping between them; sample ``first``
-        is read at the current time. Starts the wheels at the end of the still phase."""
+    def _result(self, g, samples, contact, shared: bool) -> RunResult:
+        return RunResult(g, self.times, samples, contact, shared, self.still_index)
+
+    def settle(self, geom: RunGeometry) -> _Settle:
+        """The still phase of geom's down face, with the robot parked far away."""
+        import pybullet as p
+
+        obj, rob = self.build(geom, self.PARK_XY_M, 0.0)
+        c = self.world.client_id
+        k = self.still_index
+        log = np.zeros((k + 1, 2, len(FIELDS)))
+        lo = np.full(3, np.inf)
+        hi = np.full(3, -np.inf)
+        for i in range(k + 1):
+            if i > 0:
+                for _ in range(self.config.substeps):
+                    p.stepSimulation(physicsClientId=c)
+                    a_lo, a_hi = p.getAABB(obj, physicsClientId=c)
+                    lo = np.minimum(lo, a_lo)
+                    hi = np.maximum(hi, a_hi)
+                self.steps += self.config.substeps
+            _read_state(c, rob.body_id, log[i, 0])
+            _read_state(c, obj, log[i, 1])
+        robot_log = log[:, 0].copy()
+        robot_log[:, 0:2] -= np.array(self.PARK_XY_M)
+        return _Settle(
+            state_id=self.world.save_state(),
+            robot_log=robot_log,
+            object_log=log[:, 1].copy(),
+            robot_pose=p.getBasePositionAndOrientation(rob.body_id, physicsClientId=c),
+            swept_lo=lo,
+            swept_hi=hi,
+            handles=(obj, rob),
+        )
+
+    def continue_run(self, settle: _Settle, g: RunGeometry) -> RunResult:
+        """A run that starts from the shared still phase, the robot moved into place."""
+        import pybullet as p
+
+        obj, rob = settle.handles
+        c = self.world.client_id
+        k = self.still_index
+        self.world.restore_state(settle.state_id)
+        pos, orn = settle.robot_pose
+        yaw = g.robot_yaw_rad
+        _, q = p.multiplyTransforms((0, 0, 0), _yaw_quat(yaw), (0, 0, 0), orn)
+        rel = np.array(pos[:2]) - np.array(self.PARK_XY_M)
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        x = g.robot_xy_m[0] + cy * rel[0] - sy * rel[1]
+        y = g.robot_xy_m[1] + sy * rel[0] + cy * rel[1]
+        p.resetBasePositionAndOrientation(rob.body_id, (x, y, pos[2]), q, physicsClientId=c)
+        samples = np.zeros((self.n, 2, len(FIELDS)))
+        contact = np.zeros(self.n, dtype=bool)
+        samples[: k + 1, 0] = _transform_robot_log(settle.robot_log, g.robot_xy_m, yaw)
+        samples[: k + 1, 1] = settle.object_log
+        self.simulate(obj, rob, samples, contact, k)
+        return self._result(g, samples, contact, True)
+
+    def fresh_run(self, g: RunGeometry) -> RunResult:
+        """A run simulated from t = 0 with the robot at its start pose."""
+        obj, rob = self.build(g, g.robot_xy_m, g.robot_yaw_rad)
+        samples = np.zeros((self.n, 2, len(FIELDS)))
+        contact = np.zeros(self.n, dtype=bool)
+        self.simulate(obj, rob, samples, contact, 0)
+        return self._result(g, samples, contact, False)
+
+    def simulate(self, obj: int, rob, samples: np.ndarray, contact: np.ndarray, first: int):
+        """Fill samples ``first..n-1``, stepping between them; sample ``first`` is read at
+        the current time. The wheels start at the end of the still phase."""
         import pybullet as p
 
         c = self.world.client_id
-        cfg = self.config
-        sub = cfg.substeps
-        still_idx = round(cfg.still_s / cfg.sample_period_s)
+        sub = self.config.substeps
         rid = rob.body_id
         step = p.stepSimulation
         contacts = p.getContactPoints
-        for i in range(first, last + 1):
+        for i in range(first, self.n):
             if i > first:
                 touched = False
                 for _ in range(sub):
                     step(physicsClientId=c)
-                    if check_contact and not touched:
+                    if not touched:
                         touched = bool(contacts(rid, obj, physicsClientId=c))
                 self.steps += sub
                 contact[i] = touched
             _read_state(c, rid, samples[i, 0])
             _read_state(c, obj, samples[i, 1])
-            if i == still_idx:
-                drive(rob, cfg.wheel_rad_s, cfg.wheel_rad_s)
-
-
-def _robot_footprint_hit(
-    swept_lo: np.ndarray, swept_hi: np.ndarray, xy: tuple[float, float], r: float
-) -> bool:
-    """Does a disc of radius r at xy meet the swept axis-aligned box (in the plane)?"""
-    cx = min(max(xy[0], swept_lo[0]), swept_hi[0])
-    cy = min(max(xy[1], swept_lo[1]), swept_hi[1])
-    return (cx - xy[0]) ** 2 + (cy - xy[1]) ** 2 < r * r
+            if i == self.still_index:
+                w = self.config.wheel_rad_s
+                drive(rob, w, w)
 
 
 def run_protocol(
@@ -352,100 +448,40 @@ def run_protocol(
     robot: EPuckSpec = EPUCK1,
     runs: list[int] | None = None,
 ) -> ObjectProtocolResult:
-    """Run the protocol (or the listed runs of it) on one object; deterministic."""
-    import pybullet as p
+    """Run the protocol (or the listed runs of it) on one object; deterministic.
 
+    Each run's log depends only on the spec, the configuration and the run's index, not
+    on which other runs are requested.
+    """
     from onboard.objects import check_fits_arena
 
     cfg = config or ProtocolConfig()
+    cfg.validate()
+    drive_m = cfg.wheel_rad_s * robot.wheel_radius_m * (cfg.duration_s - cfg.still_s)
     check_fits_arena(
-        spec,
-        cfg.arena_half_size_m,
-        cfg.start_gap_m
-        + 2.0 * robot.body_radius_m
-        + cfg.wheel_rad_s * robot.wheel_radius_m * (cfg.duration_s - cfg.still_s),
+        spec, cfg.arena_half_size_m, cfg.start_gap_m + 2.0 * robot.body_radius_m + drive_m
     )
     geoms = run_geometry(spec.bbox_half_extents_m, cfg, robot)
-    wanted = set(range(len(geoms))) if runs is None else set(runs)
-    n = cfg.n_samples
-    still_idx = round(cfg.still_s / cfg.sample_period_s)
-    times = np.arange(n) * cfg.sample_period_s
+    wanted = range(len(geoms)) if runs is None else sorted(set(runs))
+    by_down: dict[int, list[RunGeometry]] = {}
+    for k in wanted:
+        by_down.setdefault(geoms[k].down_face, []).append(geoms[k])
     pw = _ProtocolWorld(spec, cfg, robot)
     results: dict[int, RunResult] = {}
     try:
-        by_down: dict[int, list[RunGeometry]] = {}
-        for g in geoms:
-            if g.run_index in wanted:
-                by_down.setdefault(g.down_face, []).append(g)
         for group in by_down.values():
-            settled_state = None
-            robot_settle = None
-            object_settle = None
-            swept_lo = swept_hi = None
-            if cfg.share_settle:
-                # Still phase once: object at the centre, robot parked far away, facing +x.
-                obj, rob = pw.build(group[0], pw.PARK_XY_M, 0.0)
-                s = np.zeros((n, 2, len(FIELDS)))
-                c = pw.world.client_id
-                sub = cfg.substeps
-                lo = np.full(3, np.inf)
-                hi = np.full(3, -np.inf)
-                for i in range(still_idx + 1):
-                    if i > 0:
-                        for _ in range(sub):
-                            p.stepSimulation(physicsClientId=c)
-                            a_lo, a_hi = p.getAABB(obj, physicsClientId=c)
-                            lo = np.minimum(lo, a_lo)
-                            hi = np.maximum(hi, a_hi)
-                        pw.steps += sub
-                    _read_state(c, rob.body_id, s[i, 0])
-                    _read_state(c, obj, s[i, 1])
-                settled_state = pw.world.save_state()
-                parked = s[: still_idx + 1, 0].copy()
-                parked[:, 0:2] -= np.array(pw.PARK_XY_M)
-                robot_settle = parked
-                object_settle = s[: still_idx + 1, 1].copy()
-                swept_lo, swept_hi = lo, hi
-                settled_robot_pose = p.getBasePositionAndOrientation(rob.body_id, physicsClientId=c)
-                handles = (obj, rob)
+            settle = pw.settle(group[0]) if cfg.share_settle else None
+            fresh: list[RunGeometry] = []
             for g in group:
-                samples = np.zeros((n, 2, len(FIELDS)))
-                contact = np.zeros(n, dtype=bool)
-                margin = robot.body_radius_m + 0.005
-                shared = settled_state is not None and not _robot_footprint_hit(
-                    swept_lo, swept_hi, g.robot_xy_m, margin
-                )
-                if shared:
-                    obj, rob = handles
-                    c = pw.world.client_id
-                    pw.world.restore_state(settled_state)
-                    # Move the settled robot from its parking place to the start pose.
-                    pos, orn = settled_robot_pose
-                    qz = _yaw_quat(g.robot_yaw_rad)
-                    _, q = p.multiplyTransforms((0, 0, 0), qz, (0, 0, 0), orn)
-                    rel = np.array(pos[:2]) - np.array(pw.PARK_XY_M)
-                    cy, sy = math.cos(g.robot_yaw_rad), math.sin(g.robot_yaw_rad)
-                    x = g.robot_xy_m[0] + cy * rel[0] - sy * rel[1]
-                    y = g.robot_xy_m[1] + sy * rel[0] + cy * rel[1]
-                    p.resetBasePositionAndOrientation(
-                        rob.body_id, (x, y, pos[2]), q, physicsClientId=c
-                    )
-                    samples[: still_idx + 1, 0] = _transform_robot_log(
-                        robot_settle, g.robot_xy_m, g.robot_yaw_rad
-                    )
-                    samples[: still_idx + 1, 1] = object_settle
-                    drive(rob, cfg.wheel_rad_s, cfg.wheel_rad_s)
-                    pw.simulate(obj, rob, samples, contact, still_idx, n - 1, True)
-                    # The first driving sample was read at the end of the still phase.
+                if settle is not None and settle.clear_of(g, robot):
+                    results[g.run_index] = pw.continue_run(settle, g)
                 else:
-                    obj, rob = pw.build(g, g.robot_xy_m, g.robot_yaw_rad)
-                    pw.simulate(obj, rob, samples, contact, 0, n - 1, True)
-                    if settled_state is not None:
-                        # build() reset the world: the shared settle must be redone.
-                        settled_state = None
-                results[g.run_index] = RunResult(g, times, samples, contact, shared)
-            if settled_state is not None:
-                pw.world.remove_state(settled_state)
+                    fresh.append(g)
+            if settle is not None:
+                pw.world.remove_state(settle.state_id)
+            # Fresh runs reset the world, so they come after the shared ones.
+            for g in fresh:
+                results[g.run_index] = pw.fresh_run(g)
     finally:
         pw.close()
     ordered = [results[i] for i in sorted(results)]

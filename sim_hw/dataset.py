@@ -158,10 +158,11 @@ def generate(
                 subject="png",
                 hint="pip install 'onboard[research]', or leave out --png",
             ) from None
+    cfg.validate()
+    specs = list(catalogue(set_name, n_objects, seed))
     out = Path(out_dir)
     _check_writable(out)
 
-    specs = list(catalogue(set_name, n_objects, seed))
     failures: list[dict[str, Any]] = []
     for path in user_objs:
         try:

@@ -265,13 +265,6 @@ def test_broken_and_oversized_user_objs_are_listed_as_failures_while_the_rest_fi
     assert len(ds.failures) == 2
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="sim_hw/dataset.py generate does not validate the protocol config before it "
-    "starts: ProtocolConfig.substeps raises ConfigError inside each worker, so a "
-    "timestep of 0.03 s lists every object as a failure, returns (CLI exit 0) and leaves "
-    "a manifest that makes a corrected rerun on the folder a protocol mismatch",
-)
 def test_a_timestep_that_does_not_divide_the_sample_period_is_rejected_up_front(tmp_path):
     bad = ProtocolConfig(physics=PhysicsConfig(timestep_s=0.03), down_faces=(0,), offsets=(0.0,))
     out = tmp_path / "bad-timestep"

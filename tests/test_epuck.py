@@ -175,12 +175,6 @@ def test_built_body_geometry_matches_the_spec(spec):
     assert axle_z == pytest.approx(0.0205, abs=0.0005)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="onboard/epuck.py build_epuck gives each caster link 1 g (linkMasses "
-    "[wheel, wheel, 0.001, 0.001]) on top of body_mass_kg = mass_kg - 2·wheel_mass_kg, "
-    "so the simulated robot weighs 152 g (e-puck2: 132 g), not the specified 150 g",
-)
 @pytest.mark.parametrize("spec", [EPUCK1, EPUCK2], ids=["epuck1", "epuck2"])
 def test_built_body_total_mass_equals_the_specified_mass(spec):
     with PhysicsWorld() as world:

@@ -281,12 +281,6 @@ def test_a_too_heavy_box_moves_much_less_than_a_light_one(light_runs):
     assert heavy_disp < 0.01
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="onboard/protocol.py RunResult.object_displacement_m measures from samples[0] "
-    "(t = 0) while its docstring says from the end of the still phase (t = 5 s): an "
-    "object that topples while settling counts as pushed (≈ 5 cm) with no contact",
-)
 def test_object_displacement_counts_only_motion_after_the_still_phase(leaning_prism):
     cfg = ProtocolConfig(start_gap_m=3.0, arena_half_size_m=4.0)
     r = run_protocol(leaning_prism, cfg, runs=[12]).runs[0]
@@ -360,13 +354,6 @@ def test_a_run_whose_start_pose_the_settling_object_sweeps_is_simulated_from_t0(
     )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="onboard/protocol.py run_protocol sets settled_state = None after one "
-    "fallback run, so every later run of the same down face is also simulated from "
-    "t = 0: run 12 of the leaning prism is shared alone but fresh after run 0, and "
-    "its samples differ",
-)
 def test_a_fallback_run_does_not_change_the_other_runs_of_its_down_face(leaning_prism):
     alone = run_protocol(leaning_prism, ProtocolConfig(), runs=[12]).runs[0]
     after_fallback = run_protocol(leaning_prism, ProtocolConfig(), runs=[0, 12]).runs[1]
