@@ -55,6 +55,7 @@ __all__ = [
     "ObjectSpec",
     "ShapeCache",
     "bbox_for_orientation",
+    "box_spec",
     "build_body",
     "catalogue",
     "check_fits_arena",
@@ -63,6 +64,7 @@ __all__ = [
     "mesh_volume",
     "primitive_catalogue",
     "pybullet_data_path",
+    "sphere_spec",
 ]
 
 DENSITY_KG_M3 = 200.0
@@ -518,7 +520,8 @@ def import_obj(
 # --------------------------------------------------------------------------- primitives
 
 
-def _box_spec(object_id: str, half: Vec3, source: str) -> ObjectSpec:
+def box_spec(object_id: str, half: Vec3, source: str = "procedural") -> ObjectSpec:
+    """A box of the primitive set (density 200 kg/m³) with half extents ``half``."""
     volume = 8.0 * half[0] * half[1] * half[2]
     return ObjectSpec(
         object_id=object_id,
@@ -535,7 +538,8 @@ def _box_spec(object_id: str, half: Vec3, source: str) -> ObjectSpec:
     )
 
 
-def _sphere_spec(object_id: str, radius: float, source: str) -> ObjectSpec:
+def sphere_spec(object_id: str, radius: float, source: str = "procedural") -> ObjectSpec:
+    """A sphere of the primitive set (density 200 kg/m³)."""
     volume = 4.0 / 3.0 * math.pi * radius**3
     return ObjectSpec(
         object_id=object_id,
@@ -578,11 +582,11 @@ def primitive_catalogue(n: int, seed: int) -> list[ObjectSpec]:
         if index % 2 == 0:
             rng = np.random.default_rng([seed, 0, number])
             edges = _log_uniform(rng, *_BOX_EDGE_RANGE_M, size=3)
-            specs.append(_box_spec(f"prim-box-{number:04d}", _t3(edges / 2.0), source))
+            specs.append(box_spec(f"prim-box-{number:04d}", _t3(edges / 2.0), source))
         else:
             rng = np.random.default_rng([seed, 1, number])
             radius = float(_log_uniform(rng, *_SPHERE_RADIUS_RANGE_M))
-            specs.append(_sphere_spec(f"prim-sphere-{number:04d}", radius, source))
+            specs.append(sphere_spec(f"prim-sphere-{number:04d}", radius, source))
     return specs
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from onboard.errors import ConfigError
-from onboard.objects import DENSITY_KG_M3, ObjectSpec, import_obj
+from onboard.objects import ObjectSpec, box_spec, import_obj
 from onboard.physics import PhysicsConfig
 from onboard.protocol import (
     DOWN_FACES,
@@ -31,20 +31,7 @@ ROBOT, OBJECT = 0, 1
 
 def box(object_id: str, half: tuple[float, float, float]) -> ObjectSpec:
     """A box of the primitive set with the dataset's density."""
-    volume = 8.0 * half[0] * half[1] * half[2]
-    return ObjectSpec(
-        object_id=object_id,
-        set_name="primitive",
-        kind="box",
-        volume_m3=volume,
-        mass_kg=volume * DENSITY_KG_M3,
-        bbox_half_extents_m=half,
-        bbox_center_m=(0.0, 0.0, 0.0),
-        volume_method="analytic",
-        hull_volume_m3=volume,
-        half_extents_m=half,
-        source="test",
-    )
+    return box_spec(object_id, half, source="test")
 
 
 LIGHT_CUBE = box("light-cube", (0.02, 0.02, 0.02))  # 4 cm, 12.8 g
