@@ -1,0 +1,314 @@
+"""The shipped recall model: PCA basis + object memory, with verified loading (numpy only).
+
+Thesis chapter 4 chooses PCA for recall (§4.9: best error with Sammon, ~100× faster).
+The daemon loads a model folder (``models/`` in the repository)::
+
+    manifest.json        format version, view, time points, dimensions, the dataset's
+                         fingerprint, the similarity scale, sha256 of every file
+    pca_basis.npz        mean (D,), components (d, D), explained_variance (d,),
+                         scale (D,) — per-feature scale applied before PCA (ones
+                         unless the model was fitted standardised)
+    object_memory.npz    object_ids (N,), rrvs (N, d): the reduced response vectors
+    README.md            the model card
+
+Loading checks everything a corrupt or mismatched folder could get wrong and names the
+file: a missing file, another format version, a checksum mismatch, arrays whose shapes
+disagree with the manifest or each other. Recall is exact k-nearest-neighbour search
+over the memory with a similarity in [0, 1] (:meth:`RecallModel.similarity`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from onboard.errors import OnboardError
+
+__all__ = [
+    "MODEL_FORMAT_VERSION",
+    "RecallModel",
+    "RecallModelError",
+    "Recalled",
+    "fit_pca",
+    "load_model",
+]
+
+MODEL_FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+BASIS = "pca_basis.npz"
+MEMORY = "object_memory.npz"
+_FILES = (BASIS, MEMORY)
+
+
+class RecallModelError(OnboardError):
+    """The model folder cannot be used: missing, corrupt or inconsistent."""
+
+
+@dataclass(frozen=True)
+class Recalled:
+    object_id: str
+    distance: float  # in the reduced space
+    similarity: float  # in [0, 1]; 1 for the same point
+
+
+@dataclass
+class RecallModel:
+    """A PCA basis and the reduced response vectors of the known objects."""
+
+    mean: np.ndarray  # (D,)
+    scale: np.ndarray  # (D,) divide the centred observation by this before projecting
+    components: np.ndarray  # (d, D) orthonormal rows
+    explained_variance: np.ndarray  # (d,)
+    object_ids: list[str]
+    rrvs: np.ndarray  # (N, d)
+    view: str
+    time_points_s: tuple[float, ...]
+    similarity_scale: float  # distance at which the similarity is 1/2
+    meta: dict[str, Any] = field(default_factory=dict)
+    _sq_norms: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def n_features(self) -> int:
+        return int(self.mean.shape[0])
+
+    @property
+    def n_components(self) -> int:
+        return int(self.components.shape[0])
+
+    # -- projection -----------------------------------------------------------------
+    def project(self, observations: np.ndarray) -> np.ndarray:
+        """Reduced response vector(s) of observation vector(s): (D,) → (d,), (n, D) → (n, d)."""
+        x = np.asarray(observations, dtype=float)
+        if x.shape[-1] != self.n_features:
+            raise RecallModelError(
+                f"observation has {x.shape[-1]} features, the basis expects {self.n_features}",
+                subject="observation",
+                hint=f"compute it with view {self.view!r} and time points "
+                f"{self.time_points_s} of the full protocol",
+            )
+        return ((x - self.mean) / self.scale) @ self.components.T
+
+    def project_partial(self, observations: np.ndarray, observed: np.ndarray) -> np.ndarray:
+        """RRV from a subset of the observation vector (a reduced protocol).
+
+        Least squares in the basis: the d coordinates r minimising
+        ‖x_obs − mean_obs − scale_obs·(Cᵀ r)_obs‖ over the observed entries only.
+        """
+        x = np.asarray(observations, dtype=float)
+        mask = np.asarray(observed, dtype=bool)
+        if mask.shape != (self.n_features,) or x.shape != (self.n_features,):
+            raise RecallModelError(
+                f"partial observation and mask must both have the basis' length {self.n_features}",
+                subject="observation",
+            )
+        z = (x[mask] - self.mean[mask]) / self.scale[mask]
+        a = self.components[:, mask].T  # (n_obs, d)
+        r, *_ = np.linalg.lstsq(a, z, rcond=None)
+        return r
+
+    # -- recall ---------------------------------------------------------------------
+    def similarity(self, distance: np.ndarray | float) -> np.ndarray:
+        """Similarity in [0, 1] of two objects whose RRVs are ``distance`` apart:
+        1 / (1 + (distance / similarity_scale)²), 1/2 at the memory's typical
+        nearest-neighbour distance."""
+        d = np.asarray(distance, dtype=float) / self.similarity_scale
+        return 1.0 / (1.0 + d * d)
+
+    def recall(self, rrv: np.ndarray, k: int = 1) -> list[Recalled]:
+        """The k objects of the memory nearest to ``rrv``, nearest first (exact search)."""
+        q = np.asarray(rrv, dtype=float)
+        if q.shape != (self.n_components,):
+            raise RecallModelError(
+                f"query has shape {q.shape}, the memory holds vectors of {self.n_components}",
+                subject="rrv",
+            )
+        if self._sq_norms is None:
+            self._sq_norms = np.einsum("ij,ij->i", self.rrvs, self.rrvs)
+        d2 = self._sq_norms - 2.0 * (self.rrvs @ q) + q @ q
+        k = max(1, min(k, len(self.object_ids)))
+        idx = np.argpartition(d2, k - 1)[:k] if k < len(d2) else np.arange(len(d2))
+        idx = idx[np.lexsort((idx, d2[idx]))]
+        dist = np.sqrt(np.maximum(d2[idx], 0.0))
+        sim = self.similarity(dist)
+        return [
+            Recalled(self.object_ids[i], float(dd), float(s))
+            for i, dd, s in zip(idx, dist, sim, strict=True)
+        ]
+
+    # -- persistence ----------------------------------------------------------------
+    def save(self, out_dir: str | Path) -> Path:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        np.savez(
+            out / BASIS,
+            mean=self.mean,
+            scale=self.scale,
+            components=self.components,
+            explained_variance=self.explained_variance,
+        )
+        np.savez(out / MEMORY, object_ids=np.array(self.object_ids), rrvs=self.rrvs)
+        manifest = {
+            "format_version": MODEL_FORMAT_VERSION,
+            "view": self.view,
+            "time_points_s": list(self.time_points_s),
+            "n_features": self.n_features,
+            "n_components": self.n_components,
+            "n_objects": len(self.object_ids),
+            "similarity_scale": self.similarity_scale,
+            "files": {name: _sha256(out / name) for name in _FILES},
+            **self.meta,
+        }
+        (out / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n")
+        return out
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def fit_pca(
+    observations: np.ndarray,
+    object_ids: list[str],
+    *,
+    view: str,
+    time_points_s: tuple[float, ...],
+    n_components: int | None = None,
+    variance: float = 0.9,
+    standardise: bool = False,
+    meta: dict[str, Any] | None = None,
+) -> RecallModel:
+    """Fit the basis to (n, D) observations and project every object into the memory.
+
+    By default the observations are only centred, as in the thesis' comparison, so the
+    basis is the PCA whose recall error the report measures; ``standardise`` divides
+    each feature by its standard deviation first. The dimension is ``n_components`` if
+    given, else the smallest d whose components explain ``variance`` of the total.
+    """
+    x = np.asarray(observations, dtype=float)
+    n = x.shape[0]
+    if n < 2 or len(object_ids) != n:
+        raise RecallModelError(
+            f"need at least 2 objects with one id each (got {n} rows, {len(object_ids)} ids)",
+            subject="observations",
+        )
+    mean = x.mean(axis=0)
+    scale = x.std(axis=0) if standardise else np.ones_like(mean)
+    scale = np.where(scale > 1e-12, scale, 1.0)
+    z = (x - mean) / scale
+    _, sv, vt = np.linalg.svd(z, full_matrices=False)
+    ev = sv**2 / (n - 1)
+    # Deterministic signs: the largest-magnitude entry of each component is positive.
+    signs = np.sign(vt[np.arange(len(vt)), np.argmax(np.abs(vt), axis=1)])
+    vt = vt * signs[:, None]
+    if n_components is None:
+        frac = np.cumsum(ev) / ev.sum()
+        n_components = int(np.searchsorted(frac, variance) + 1)
+    d = max(1, min(n_components, len(ev)))
+    comps = vt[:d]
+    rrvs = z @ comps.T
+    # Similarity scale: the median distance from each object to its nearest neighbour.
+    d2 = ((rrvs[:, None, :] - rrvs[None, :, :]) ** 2).sum(-1)
+    np.fill_diagonal(d2, np.inf)
+    nn = np.sqrt(d2.min(axis=1))
+    sim_scale = float(np.median(nn)) if np.isfinite(nn).all() and np.median(nn) > 0 else 1.0
+    return RecallModel(
+        mean=mean,
+        scale=scale,
+        components=comps,
+        explained_variance=ev[:d],
+        object_ids=list(object_ids),
+        rrvs=rrvs,
+        view=view,
+        time_points_s=tuple(time_points_s),
+        similarity_scale=sim_scale,
+        meta={
+            "explained_variance_ratio": float(ev[:d].sum() / ev.sum()),
+            "variance_target": variance,
+            "standardised": standardise,
+            **(meta or {}),
+        },
+    )
+
+
+def load_model(model_dir: str | Path) -> RecallModel:
+    """Load and verify a model folder; any problem is a RecallModelError naming the file."""
+    root = Path(model_dir)
+    mpath = root / MANIFEST
+    if not mpath.exists():
+        raise RecallModelError(
+            "missing model manifest",
+            subject=str(mpath),
+            hint="build the model with `onboard recall fit --data DIR --out DIR`",
+        )
+    try:
+        manifest = json.loads(mpath.read_text())
+    except json.JSONDecodeError as exc:
+        raise RecallModelError(f"not valid JSON ({exc})", subject=str(mpath)) from None
+    version = manifest.get("format_version")
+    if version != MODEL_FORMAT_VERSION:
+        raise RecallModelError(
+            f"model format version {version!r}, this onboard reads {MODEL_FORMAT_VERSION}",
+            subject=str(mpath),
+            hint="rebuild the model with this version: onboard recall fit",
+        )
+    files = manifest.get("files", {})
+    for name in _FILES:
+        path = root / name
+        if not path.exists():
+            raise RecallModelError(
+                "missing model file", subject=str(path), hint="rebuild with onboard recall fit"
+            )
+        if files.get(name) != _sha256(path):
+            raise RecallModelError(
+                "checksum does not match the manifest (file changed or corrupt)",
+                subject=str(path),
+                hint="restore the file or rebuild the model with onboard recall fit",
+            )
+    with np.load(root / BASIS) as b:
+        mean, scale = b["mean"], b["scale"]
+        comps, ev = b["components"], b["explained_variance"]
+    with np.load(root / MEMORY) as m:
+        ids = [str(s) for s in m["object_ids"]]
+        rrvs = m["rrvs"]
+    d, dd = manifest.get("n_components"), manifest.get("n_features")
+    problems = []
+    if mean.shape != (dd,) or scale.shape != (dd,):
+        problems.append((BASIS, f"mean/scale have shape {mean.shape}, manifest says ({dd},)"))
+    if comps.shape != (d, dd) or ev.shape != (d,):
+        problems.append((BASIS, f"components have shape {comps.shape}, manifest says ({d}, {dd})"))
+    if rrvs.shape != (len(ids), d):
+        problems.append((MEMORY, f"rrvs have shape {rrvs.shape}, expected ({len(ids)}, {d})"))
+    if problems:
+        name, what = problems[0]
+        raise RecallModelError(
+            f"dimension mismatch: {what}",
+            subject=str(root / name),
+            hint="the files come from different models; rebuild with onboard recall fit",
+        )
+    known = {
+        "format_version",
+        "view",
+        "time_points_s",
+        "n_features",
+        "n_components",
+        "n_objects",
+        "similarity_scale",
+        "files",
+    }
+    return RecallModel(
+        mean=mean,
+        scale=scale,
+        components=comps,
+        explained_variance=ev,
+        object_ids=ids,
+        rrvs=rrvs,
+        view=manifest["view"],
+        time_points_s=tuple(manifest["time_points_s"]),
+        similarity_scale=float(manifest["similarity_scale"]),
+        meta={k: v for k, v in manifest.items() if k not in known},
+    )
