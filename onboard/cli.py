@@ -33,6 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"onboard {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+    _add_recall(commands)
+
     bench = commands.add_parser(
         "bench",
         help="run a benchmark (json)",
@@ -42,6 +44,71 @@ def build_parser() -> argparse.ArgumentParser:
     for name in BENCHMARKS:
         importlib.import_module(f"onboard.bench.{name}").register(benches)
     return parser
+
+
+def _cmd_recall_fit(args: argparse.Namespace) -> int:
+    from onboard.recall.fit import fit_model
+
+    command = "onboard recall fit " + " ".join(
+        [*(f"--data {d}" for d in args.data), f"--out {args.out}", f"--view {args.view}"]
+        + ([f"--variance {args.variance}"] if args.variance != 0.9 else [])
+        + ([f"--components {args.components}"] if args.components else [])
+    )
+    _, card = fit_model(
+        args.data,
+        args.out,
+        view=args.view,
+        variance=args.variance,
+        n_components=args.components,
+        command=command,
+    )
+    if args.json:
+        emit_json({"out": str(args.out), **card})
+    else:
+        print(
+            f"model in {args.out}: {card['n_objects']} objects, d = {card['n_components']} "
+            f"({card['explained_variance_ratio']:.1%} of the variance), "
+            f"E = {card['E']:.3f} ({card['E_normalised']:.3f} × lower bound)",
+            file=sys.stderr,
+        )
+    return 0
+
+
+def _add_recall(commands: argparse._SubParsersAction) -> None:
+    from onboard.recall.views import VIEWS
+
+    recall = commands.add_parser(
+        "recall",
+        help="object recall: fit the PCA basis, evaluate the ten techniques",
+        description="Object recall of thesis chapter 4.",
+    )
+    sub = recall.add_subparsers(dest="recall_command", required=True, metavar="COMMAND")
+    fit = sub.add_parser(
+        "fit",
+        help="build the PCA basis + object memory + manifest + model card (json)",
+        description="Fit the PCA basis to the objects of one or more dataset folders (pooled) "
+        "and write manifest.json, pca_basis.npz, object_memory.npz and README.md.",
+        epilog="example: onboard recall fit --data data/primitive --data data/complex "
+        "--out models/",
+    )
+    fit.add_argument(
+        "--data",
+        action="append",
+        required=True,
+        metavar="DIR",
+        help="dataset folder (repeatable; objects are pooled)",
+    )
+    fit.add_argument("--out", required=True, metavar="DIR", help="model folder to write")
+    fit.add_argument("--view", default="pq", choices=VIEWS, help="view (default pq)")
+    fit.add_argument(
+        "--variance",
+        type=float,
+        default=0.9,
+        help="explained variance that chooses the dimension (default 0.9)",
+    )
+    fit.add_argument("--components", type=int, default=None, help="fixed dimension instead")
+    fit.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    fit.set_defaults(func=_cmd_recall_fit)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,190 @@
+"""``onboard recall fit``: build the shipped PCA basis and object memory from datasets.
+
+Several dataset folders may be given; their objects are pooled (the combined set is the
+primitive and the complex folders together: the catalogue gives an object the same id
+in every set, so pooling and generating ``--set combined`` give the same objects). The
+dataset fingerprint in the manifest is the sha256 over the sorted object ids and their
+``samples.npz`` digests: the same logs give the same fingerprint on every machine.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from onboard.dataset import SAMPLES_NPZ, Dataset, ObjectLog, open_dataset
+from onboard.errors import ConfigError
+from onboard.recall.model import RecallModel, fit_pca
+from onboard.recall.views import TIME_POINTS_S, VIEWS, observation_matrix
+
+__all__ = ["dataset_fingerprint", "fit_model", "load_logs"]
+
+
+def load_logs(data_dirs: Sequence[str | Path]) -> tuple[list[ObjectLog], list[Dataset]]:
+    """Every finished object of the given dataset folders, each id once, in folder order."""
+    datasets = [open_dataset(d) for d in data_dirs]
+    seen: set[str] = set()
+    logs: list[ObjectLog] = []
+    for ds in datasets:
+        for oid in ds.object_ids:
+            if oid not in seen:
+                seen.add(oid)
+                logs.append(ds.load(oid))
+    if len(logs) < 2:
+        raise ConfigError(
+            f"{len(logs)} finished objects in {', '.join(map(str, data_dirs))}",
+            subject="data",
+            hint="generate datasets with `sim-hw dataset` first (at least 2 objects)",
+        )
+    return logs, datasets
+
+
+def dataset_fingerprint(datasets: Sequence[Dataset], object_ids: Sequence[str]) -> str:
+    wanted = set(object_ids)
+    h = hashlib.sha256()
+    pairs = []
+    for ds in datasets:
+        for oid in ds.object_ids:
+            if oid in wanted:
+                digest = hashlib.sha256((ds.object_dir(oid) / SAMPLES_NPZ).read_bytes())
+                pairs.append((oid, digest.hexdigest()))
+                wanted.discard(oid)
+    for oid, dig in sorted(pairs):
+        h.update(f"{oid}:{dig}\n".encode())
+    return h.hexdigest()
+
+
+def fit_model(
+    data_dirs: Sequence[str | Path],
+    out_dir: str | Path,
+    *,
+    view: str = "pq",
+    variance: float = 0.9,
+    n_components: int | None = None,
+    command: str = "",
+) -> tuple[RecallModel, dict[str, Any]]:
+    """Fit, save and describe the model; returns it and the measurements of the card."""
+    if view not in VIEWS:
+        raise ConfigError(f"unknown view {view!r}", subject="view", hint=", ".join(VIEWS))
+    if not 0.0 < variance <= 1.0:
+        raise ConfigError(f"variance {variance}", subject="variance", hint="in (0, 1]")
+    logs, datasets = load_logs(data_dirs)
+    ids = [log.object_id for log in logs]
+    t0 = time.perf_counter()
+    x = observation_matrix(logs, view, time_points_s=TIME_POINTS_S)
+    fingerprint = dataset_fingerprint(datasets, ids)
+    protocol = datasets[0].manifest.get("protocol", {})
+    model = fit_pca(
+        x,
+        ids,
+        view=view,
+        time_points_s=TIME_POINTS_S,
+        n_components=n_components,
+        variance=variance,
+        meta={
+            "dataset_fingerprint": fingerprint,
+            "datasets": [
+                {"path": str(d.root), "set": d.manifest.get("set"), "seed": d.manifest.get("seed")}
+                for d in datasets
+            ],
+            "protocol": protocol,
+            "command": command,
+        },
+    )
+    fit_s = time.perf_counter() - t0
+    out = model.save(out_dir)
+    card = _measure(model, x)
+    card["fit_s"] = round(fit_s, 3)
+    _write_card(out, model, card, logs)
+    return model, card
+
+
+def _measure(model: RecallModel, x: np.ndarray) -> dict[str, Any]:
+    from onboard.research.metrics import recall_error
+
+    y = model.rrvs
+    e = recall_error(x, y, k=5)
+    e2 = recall_error(x, y[:, :2], k=5)
+    return {
+        "n_objects": int(x.shape[0]),
+        "n_features": int(x.shape[1]),
+        "n_components": model.n_components,
+        "explained_variance_ratio": round(float(model.meta["explained_variance_ratio"]), 4),
+        "E": round(float(e.total), 4),
+        "E_lower_bound": round(float(e.lower_bound), 4),
+        "E_normalised": round(float(e.normalised), 4),
+        "E_2d": round(float(e2.total), 4),
+        "E_2d_normalised": round(float(e2.normalised), 4),
+        "similarity_scale": round(model.similarity_scale, 6),
+    }
+
+
+def _write_card(out: Path, model: RecallModel, card: dict[str, Any], logs) -> None:
+    kinds: dict[str, int] = {}
+    for log in logs:
+        kinds[log.spec.get("kind", "?")] = kinds.get(log.spec.get("kind", "?"), 0) + 1
+    ev = model.explained_variance / model.explained_variance.sum()
+    manifest = json.loads((out / "manifest.json").read_text())
+    text = (
+        f"""# Model card: PCA basis and object memory
+
+What the onboard daemon loads to recall objects by how they respond to pushes (thesis
+chapter 4). Built by `onboard recall fit`; every number here is measured by it.
+
+## How it was made
+
+- Command: `{model.meta.get("command") or "onboard recall fit"}`
+- Data: {card["n_objects"]} objects ({", ".join(f"{v} {k}" for k, v in sorted(kinds.items()))})
+  from {
+            ", ".join(
+                f"`{d['path']}` (set {d['set']}, seed {d['seed']})" for d in model.meta["datasets"]
+            )
+        },
+  generated with the full interaction protocol (120 runs per object, start gap
+  {model.meta["protocol"].get("start_gap_m")} m, timestep
+  {model.meta["protocol"].get("physics", {}).get("timestep_s")} s).
+- Dataset fingerprint: `{model.meta["dataset_fingerprint"]}`
+- View `{model.view}` at time points {list(model.time_points_s)} s in the approach frame
+  ({card["n_features"]} features per object; see `onboard/recall/views.py`).
+- PCA on the centred observations (not standardised, as in the comparison). Dimension
+  chosen as the smallest whose components explain {model.meta["variance_target"]:.0%} of
+  the variance: **d = {model.n_components}** (explains
+  {card["explained_variance_ratio"]:.1%}; per component
+  {", ".join(f"{v:.1%}" for v in ev)} of the retained variance).
+
+## What it measures
+
+Recall error E(t) of thesis §4.6 (k = 5) over the memory's own objects:
+
+| embedding | E | E / lower bound |
+|---|---|---|
+| the shipped basis (d = {model.n_components}) | {card["E"]:.3f} | {card["E_normalised"]:.3f} |
+| its first 2 components (the thesis' PCA) | {card["E_2d"]:.3f} | {card["E_2d_normalised"]:.3f} |
+
+The lower bound ({card["E_lower_bound"]:.3f}) is the same sum over each object's true 5
+nearest neighbours in observation space. Similarity of two objects whose RRVs are d
+apart: 1 / (1 + (d / {card["similarity_scale"]:.4g})²), where {card["similarity_scale"]:.4g}
+is the median nearest-neighbour distance in the memory.
+
+## Files
+
+| file | sha256 |
+|---|---|
+"""
+        + "".join(f"| `{k}` | `{v}` |\n" for k, v in manifest["files"].items())
+        + """
+## Limits
+
+The objects are PyBullet's pybullet_data meshes and procedural primitives, not the
+thesis' KIT objects; all at 200 kg/m³ and friction 0.5, so the memory separates objects
+by shape and mass only. A novel object gets its RRV by running the protocol in the
+imagination (`onboard.recall.novel`).
+"""
+    )
+    (out / "README.md").write_text(text)
