@@ -74,6 +74,30 @@ def _cmd_recall_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_recall_evaluate(args: argparse.Namespace) -> int:
+    from onboard.recall.views import VIEWS
+    from onboard.research.evaluate import run_evaluate
+
+    command = "onboard recall evaluate " + " ".join(
+        [*(f"--data {d}" for d in args.data), f"--out {args.out}", f"--seed {args.seed}"]
+        + ([f"--discussion {args.discussion}"] if args.discussion else [])
+    )
+    summary = run_evaluate(
+        args.data,
+        args.out,
+        seed=args.seed,
+        views=args.views.split(",") if args.views else VIEWS,
+        techniques=args.techniques.split(",") if args.techniques else None,
+        discussion_file=args.discussion,
+        command=command,
+    )
+    if args.json:
+        emit_json(summary)
+    else:
+        print(f"report: {summary['report']}", file=sys.stderr)
+    return 0
+
+
 def _add_recall(commands: argparse._SubParsersAction) -> None:
     from onboard.recall.views import VIEWS
 
@@ -109,6 +133,32 @@ def _add_recall(commands: argparse._SubParsersAction) -> None:
     fit.add_argument("--components", type=int, default=None, help="fixed dimension instead")
     fit.add_argument("--json", action="store_true", help="one JSON document on stdout")
     fit.set_defaults(func=_cmd_recall_fit)
+
+    ev = sub.add_parser(
+        "evaluate",
+        help="the chapter-4 comparison: views × techniques, metric, timings, A-tests (json)",
+        description="Embed every view of every dataset with the ten techniques (drtoolbox "
+        "defaults), score them with the §4.6 error, and write report.md, figures/ and "
+        "results.json. Given a primitive and a complex folder, their union is evaluated "
+        "as the combined set. Needs the research extra (scikit-learn, matplotlib).",
+        epilog="example: onboard recall evaluate --data data/primitive --data data/complex "
+        "--out docs/recall",
+    )
+    ev.add_argument(
+        "--data", action="append", required=True, metavar="DIR", help="dataset folder (repeatable)"
+    )
+    ev.add_argument("--out", required=True, metavar="DIR", help="report folder")
+    ev.add_argument("--seed", type=int, default=0, help="seed of the stochastic techniques")
+    ev.add_argument("--views", default=None, help="comma-separated subset of views")
+    ev.add_argument("--techniques", default=None, help="comma-separated subset of techniques")
+    ev.add_argument(
+        "--discussion",
+        default=None,
+        metavar="FILE",
+        help="markdown placed in the report's discussion section",
+    )
+    ev.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    ev.set_defaults(func=_cmd_recall_evaluate)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
