@@ -191,8 +191,8 @@ class DatasetResult:
     fingerprint: str
     command: str = ""
     """The command that generated the dataset."""
-    seeds: Mapping[str, int] = field(default_factory=dict)
-    """Every seed used: the dataset generator's and each stochastic technique's."""
+    seeds: Mapping[str, int | None] = field(default_factory=dict)
+    """Every seed used: the dataset generator's and the techniques' (None: not recorded)."""
     results: tuple[TechniqueResult, ...] = ()
 
     @property
@@ -287,7 +287,7 @@ class EvaluationResults:
                     folder=d["folder"],
                     fingerprint=d["fingerprint"],
                     command=d.get("command", ""),
-                    seeds={k: int(v) for k, v in d.get("seeds", {}).items()},
+                    seeds={k: v if v is None else int(v) for k, v in d.get("seeds", {}).items()},
                     results=tuple(entry(r) for r in d["results"]),
                 )
                 for d in data["datasets"]
@@ -620,7 +620,10 @@ def a_markdown(table: Mapping[tuple[str, str], float], names: Sequence[str]) -> 
         return "" if a is None else f"{a:.2f} {short[a_magnitude(a)]}"
 
     return (
-        _md_table(["A(row, col)", *present], ([x, *(cell(x, y) for y in present)] for x in present))
+        _md_table(
+            ["A(row, col)", *map(_label, present)],
+            ([_label(x), *(cell(x, y) for y in present)] for x in present),
+        )
         + "\n\nn negligible (|A − 0.5| < 0.06), S small (< 0.14), M medium (< 0.21), "
         "L large. A > 0.5: the row's per-object errors tend to be larger (worse)."
     )
