@@ -104,7 +104,8 @@ def _score(technique: str, view: str, x: np.ndarray, seed: int):
             technique, view, emb.failure or "no-embedding", seconds=emb.seconds, notes=notes
         )
     err = recall_error(x, y, kept=np.asarray(emb.kept))
-    trust = trustworthiness(x[np.asarray(emb.kept)], y)
+    # Trustworthiness needs k < n / 2; with fewer covered objects it is not reported.
+    trust = trustworthiness(x[np.asarray(emb.kept)], y) if len(emb.kept) > 10 else None
     return TechniqueResult.from_recall(
         technique,
         view,
