@@ -30,7 +30,7 @@ OTHER_PUZZLES = ("138742065", "182703645", "130456278", "136745082", "126734058"
 def golden_search(algorithm: str) -> dict:
     experience = None
     if algorithm == "ebtts":
-        experience = PuzzleMemory()
+        experience = PuzzleMemory(min_quality=0.5)  # loose, so the bias shows in the tree
         for text in OTHER_PUZZLES:  # other puzzles, solved before
             other = parse_state(text)
             experience.add_solution(other, optimal_moves(other))

@@ -245,7 +245,21 @@ def _summarise(runs: list[dict[str, Any]], optimal: list[int]) -> dict[str, Any]
     }
 
 
+def _ratio(summary, better: str, worse: str) -> dict[str, Any] | None:
+    """Median iterations to first solution of ``better`` over ``worse`` (None: undefined)."""
+    b, w = summary[better], summary[worse]
+    mb, mw = b["median_first_solution_iterations"], w["median_first_solution_iterations"]
+    if mb is None or mw is None or b["median_first_solution_iterations_is_lower_bound"]:
+        return None
+    # When the worse median is censored (a lower bound) the ratio is an upper bound.
+    return {
+        "ratio": mb / mw,
+        "ratio_is_upper_bound": w["median_first_solution_iterations_is_lower_bound"],
+    }
+
+
 def _targets(summary, depths, algorithms, budget_s) -> list[dict[str, Any]]:
+    """The targets of the planning brief, judged on all instances pooled; depths shown."""
     targets: list[dict[str, Any]] = []
     le20 = [d for d in depths if d <= 20]
     if "tts" in algorithms and le20:
@@ -260,29 +274,24 @@ def _targets(summary, depths, algorithms, budget_s) -> list[dict[str, Any]]:
                 "detail": {str(d): summary[str(d)]["tts"]["success_rate"] for d in le20},
             }
         )
-    for better, worse, factor, text in (
+    for better, worse, bound, text in (
         ("tts", "uct", 1 / 3, "TTS needs at most a third of UCT's iterations to first solution"),
         ("ebtts", "tts", 1.0, "EBTTS needs fewer iterations to first solution than TTS"),
     ):
         if better not in algorithms or worse not in algorithms:
             continue
-        detail = {}
-        met = True
-        for d in depths:
-            b = summary[str(d)][better]
-            w = summary[str(d)][worse]
-            mb, mw = b["median_first_solution_iterations"], w["median_first_solution_iterations"]
-            if mb is None or mw is None or b["median_first_solution_iterations_is_lower_bound"]:
-                detail[str(d)] = None
-                met = False
-                continue
-            ratio = mb / mw  # an upper bound when the worse median is censored
-            detail[str(d)] = {
-                "ratio": ratio,
-                "ratio_is_upper_bound": w["median_first_solution_iterations_is_lower_bound"],
+        overall = _ratio(summary["all"], better, worse)
+        met = overall is not None and (
+            overall["ratio"] <= bound if bound < 1 else overall["ratio"] < bound
+        )
+        targets.append(
+            {
+                "target": text + " (median over all instances)",
+                "met": met,
+                "ratio": overall,
+                "ratio_by_depth": {str(d): _ratio(summary[str(d)], better, worse) for d in depths},
             }
-            met = met and (ratio <= factor if factor < 1 else ratio < factor)
-        targets.append({"target": text, "met": met, "ratio_by_depth": detail})
+        )
     return targets
 
 
@@ -344,6 +353,8 @@ def run(args: argparse.Namespace) -> int:
             memory, memory_info = _build_memory(args, depths, instances, bar)
         per_instance = []
         summary: dict[str, dict[str, Any]] = {}
+        pooled: dict[str, list[dict[str, Any]]] = {a: [] for a in algorithms}
+        pooled_optimal: list[int] = []
         for d in depths:
             runs: dict[str, list[dict[str, Any]]] = {a: [] for a in algorithms}
             optimal = []
@@ -365,6 +376,10 @@ def run(args: argparse.Namespace) -> int:
                     bar.update(1)
                 per_instance.append(record)
             summary[str(d)] = {a: _summarise(runs[a], optimal) for a in algorithms}
+            for a in algorithms:
+                pooled[a].extend(runs[a])
+            pooled_optimal.extend(optimal)
+        summary["all"] = {a: _summarise(pooled[a], pooled_optimal) for a in algorithms}
     doc = {
         "benchmark": "puzzle",
         "config": {

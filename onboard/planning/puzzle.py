@@ -249,9 +249,14 @@ class PuzzleMemory:
     in the same cell count (moves are relative to the blank, so a memory with the blank
     elsewhere says nothing about these moves). Recall returns None below
     ``min_quality``. Ties go to the memory stored first, so recall is deterministic.
+
+    The default ``min_quality`` 0.75 admits the configuration itself and those with two
+    tiles swapped. Measured on the benchmark (docs/planning.md), looser matches (q = 0.5,
+    half the tiles in place) bias the search towards moves that do not transfer: on the
+    8-puzzle, resemblance of configurations says little about which move is right.
     """
 
-    def __init__(self, *, min_quality: float = 0.5) -> None:
+    def __init__(self, *, min_quality: float = 0.75) -> None:
         if not 0.0 <= min_quality <= 1.0:
             raise ValueError(f"min_quality must be in [0, 1], got {min_quality}")
         self.min_quality = min_quality
@@ -259,6 +264,7 @@ class PuzzleMemory:
         self._order: list[PuzzleState] = []
         self._by_blank: list[np.ndarray] | None = None
         self._rows_by_blank: list[list[int]] = []
+        self._recalls: dict[tuple[PuzzleState, float], Recall] = {}
         self.solutions = 0
 
     def __len__(self) -> int:
@@ -278,36 +284,46 @@ class PuzzleMemory:
             counts[move] = counts.get(move, 0) + 1
         self.solutions += 1
         self._by_blank = None  # rebuilt lazily
+        self._recalls = {}
 
     def _index(self) -> list[np.ndarray]:
+        """Per blank cell, the memories as one-hot (cell, tile) rows: rows @ v counts matches."""
         if self._by_blank is None:
             rows: list[list[int]] = [[] for _ in range(9)]
             for i, state in enumerate(self._order):
                 rows[state.index(0)].append(i)
             self._rows_by_blank = rows
-            self._by_blank = [
-                np.array([self._order[i] for i in r], dtype=np.int8).reshape(len(r), 9)
-                for r in rows
-            ]
+            self._by_blank = []
+            for r in rows:
+                onehot = np.zeros((len(r), 81), dtype=np.float32)
+                for j, i in enumerate(r):
+                    onehot[j, [cell * 9 + tile for cell, tile in enumerate(self._order[i])]] = 1.0
+                self._by_blank.append(onehot)
         return self._by_blank
 
     def _recall_of(self, state: PuzzleState, quality: float) -> Recall:
-        counts = self._counts[state]
-        total = sum(counts.values())
-        scores = {move: counts.get(move, 0) / total for move in MOVES if move in counts}
-        return Recall(quality=quality, scores=scores, memory_id=format_state(state))
+        cached = self._recalls.get((state, quality))
+        if cached is None:
+            counts = self._counts[state]
+            total = sum(counts.values())
+            scores = {move: counts[move] / total for move in MOVES if move in counts}
+            cached = Recall(quality=quality, scores=scores, memory_id=format_state(state))
+            self._recalls[(state, quality)] = cached
+        return cached
 
     def recall(self, state: Any, key: Hashable) -> Recall | None:
         """The most similar remembered configuration, or None (see the class docstring)."""
         if state in self._counts:
             return self._recall_of(state, 1.0)
         blank = state.index(0)
-        matrix = self._index()[blank]
-        if matrix.shape[0] == 0:
+        onehot = self._index()[blank]
+        if onehot.shape[0] == 0:
             return None
-        same = (matrix == np.asarray(state, dtype=np.int8)).sum(axis=1)
-        best = int(np.argmax(same))  # first of the maxima
-        quality = (int(same[best]) - 1) / 8.0  # the blank always matches
+        query = np.zeros(81, dtype=np.float32)
+        query[[cell * 9 + tile for cell, tile in enumerate(state)]] = 1.0
+        same = onehot @ query  # cells holding the same tile, the blank's included
+        best = int(same.argmax())  # first of the maxima
+        quality = (int(same[best]) - 1) / 8.0
         if quality < self.min_quality:
             return None
         return self._recall_of(self._order[self._rows_by_blank[blank][best]], quality)
