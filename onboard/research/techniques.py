@@ -14,6 +14,10 @@ same output, bit for bit. ``scale=True`` min-max scales the whole matrix to [0, 
 
 Shared pieces
 -------------
+- Threads: each embedding runs with BLAS limited to one thread (``threadpoolctl``, which
+  comes with scikit-learn). Matrices of n ≤ 200 rows gain nothing from threads; on a busy
+  machine OpenBLAS threads made PCA and t-SNE 9–25× slower, and floating-point results
+  (hence chaotic ones such as t-SNE's) then depend on the thread count.
 - Pairwise distances: exact per pair (``scipy.spatial.distance.pdist``), not through the
   Gram matrix, whose cancellation loses near-duplicates on large-offset vectors.
 - kNN graph (Isomap, Landmark Isomap, LLE, Laplacian): k = 12; each point links to its 12
@@ -32,8 +36,10 @@ Shared pieces
 Techniques and defaults
 -----------------------
 ``pca``
-    Centred data, numpy SVD, the top ``n_components`` principal axes; output = scores.
-    Same as drtoolbox's ``pca`` (eigenvectors of the covariance) up to sign.
+    Centred data, the top ``n_components`` principal axes; output = scores. With fewer
+    objects than features the axes come from the n × n Gram matrix (exact in the same
+    sense as the SVD for the kept components, and far faster on 120 × 10 000). Same as
+    drtoolbox's ``pca`` (eigenvectors of the covariance) up to sign.
 ``sammon``
     Own implementation of Cawley & Talbot's pseudo-Newton Sammon mapping (the one drtoolbox
     ships): step −g/|h| with g the gradient and h the diagonal of the Hessian of Sammon's
@@ -121,6 +127,7 @@ Failure detection (``failure`` is ``"code: message"``)
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable
@@ -247,9 +254,10 @@ def embed(
         X = _min_max(X)
         notes.append("input min-max scaled to [0, 1] over the whole matrix")
     rng = np.random.default_rng(seed)
-    start = time.perf_counter()
-    raw = run(X, rng, n_components)
-    seconds = time.perf_counter() - start
+    with _single_threaded_blas():
+        start = time.perf_counter()
+        raw = run(X, rng, n_components)
+        seconds = time.perf_counter() - start
     failures = [f for f in (raw.failure, _output_failure(raw.embedding)) if f]
     embedding = np.array(raw.embedding, dtype=np.float64)
     kept = np.array(raw.kept, dtype=np.intp)
@@ -266,6 +274,15 @@ def embed(
 
 
 # --------------------------------------------------------------------------- shared pieces
+
+
+def _single_threaded_blas() -> contextlib.AbstractContextManager[object]:
+    """BLAS limited to one thread for the duration of one embedding (see module docstring)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # comes with scikit-learn; without it, BLAS keeps its threads
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _validated(X: np.ndarray, n_components: int) -> np.ndarray:
@@ -320,17 +337,31 @@ def _sq_distances(X: np.ndarray) -> np.ndarray:
     return squareform(pdist(X, "sqeuclidean"))
 
 
-def _thin_svd(Xc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Thin SVD ``Xc = U S Vt`` through a QR of the tall side.
+def _principal_components(Xc: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Top-``k`` principal scores (n, k) and unit axes (k, d) of centred ``Xc``.
 
-    LAPACK's SVD of a wide 120 × 10 000 matrix takes seconds here; the QR of its transpose
-    plus the SVD of the small triangular factor is as exact and several times faster.
+    With fewer objects than features, through the n × n Gram matrix: LAPACK's SVD of a wide
+    120 × 10 000 matrix costs 20–100× more here, and the kept components lose nothing that
+    matters (a score's error is of order eps · s_1, s_1 the largest singular value). Each
+    axis is signed so that its entry of largest magnitude is positive.
     """
-    if Xc.shape[0] <= Xc.shape[1]:
-        Q, R = np.linalg.qr(Xc.T)  # Xc = Rᵀ Qᵀ
-        W, S, Zt = np.linalg.svd(R.T)
-        return W, S, (Q @ Zt.T).T
-    return np.linalg.svd(Xc, full_matrices=False)
+    n, d = Xc.shape
+    k = min(k, n, d)
+    if n <= d:
+        w, U = linalg.eigh(Xc @ Xc.T, subset_by_index=(n - k, n - 1))
+        U = U[:, ::-1]
+        S = np.sqrt(np.maximum(w[::-1], 0.0))
+        axes = U.T @ Xc
+        positive = S > 0
+        axes[positive] /= S[positive, None]
+        axes[~positive] = 0.0
+    else:
+        U, S, axes = np.linalg.svd(Xc, full_matrices=False)
+        U, S, axes = U[:, :k], S[:k], axes[:k]
+    idx = np.argmax(np.abs(axes), axis=1)
+    signs = np.sign(axes[np.arange(k), idx])
+    signs[signs == 0] = 1.0
+    return U * (S * signs), axes * signs[:, None]
 
 
 def _fix_signs(V: np.ndarray) -> np.ndarray:
@@ -400,15 +431,9 @@ def _knn_component(D: np.ndarray, k: int = KNN_K) -> _Graph:
 
 def _pca(X: np.ndarray, rng: np.random.Generator, n_components: int) -> _Raw:
     del rng  # deterministic
-    Xc = X - X.mean(axis=0)
-    U, S, Vt = _thin_svd(Xc)
-    k = min(n_components, len(S))
-    axes = Vt[:k]
-    idx = np.argmax(np.abs(axes), axis=1)
-    signs = np.sign(axes[np.arange(k), idx])
-    signs[signs == 0] = 1.0
+    scores, _ = _principal_components(X - X.mean(axis=0), n_components)
     Y = np.zeros((len(X), n_components))
-    Y[:, :k] = U[:, :k] * (S[:k] * signs)
+    Y[:, : scores.shape[1]] = scores
     return _Raw(Y, np.arange(len(X)))
 
 
@@ -737,9 +762,8 @@ def _tsne_input(X: np.ndarray) -> np.ndarray:
     """drtoolbox's t-SNE preprocessing: [0, 1] over the whole matrix, centre, PCA to ≤ 50."""
     Xs = _min_max(X)
     Xs = Xs - Xs.mean(axis=0)
-    dims = min(TSNE_PCA_DIMS, len(X) - 1, X.shape[1])
-    U, S, _ = _thin_svd(Xs)
-    return U[:, :dims] * S[:dims]
+    scores, _ = _principal_components(Xs, min(TSNE_PCA_DIMS, len(X) - 1, X.shape[1]))
+    return scores
 
 
 def _tsne(X: np.ndarray, rng: np.random.Generator, n_components: int) -> _Raw:
