@@ -69,7 +69,8 @@ def test_every_technique_returns_finite_two_column_output_for_well_behaved_data(
     np.testing.assert_array_equal(result.kept, np.arange(len(X)))
     assert result.embedding.shape == (len(X), 2)
     assert np.all(np.isfinite(result.embedding))
-    assert np.ptp(result.embedding, axis=0).min() > 0
+    # No constant axis (e.g. Laplacian's trivial eigenvector left in).
+    assert np.ptp(result.embedding, axis=0).min() > 1e-6 * np.abs(result.embedding).max()
     assert result.seconds >= 0
     assert not result.embedding.flags.writeable
 
