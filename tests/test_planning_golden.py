@@ -36,7 +36,7 @@ def golden_search(algorithm: str) -> dict:
             experience.add_solution(other, optimal_moves(other))
     config = SearchConfig(seed=2024, transpositions=algorithm != "uct")
     s = Search(EightPuzzle(START), config, experience=experience)
-    out = s.run(Budget(iterations=120))
+    out = s.run(Budget(iterations=200))
     assert out.stats.stopped_by == "iterations" and out.stats.reproducible
     s.check_invariants()
     return s.export_tree()

@@ -55,9 +55,15 @@ Beyond the thesis
 - A rollout that reaches a goal yields a plan (tree path + rollout actions): the anytime
   best plan never throws a found solution away, though the rollout's states are not
   kept as nodes (§2.2.1).
-- Rollout policy ``greedy`` (ε-greedy on the successors' utility) and rollout score
-  ``best`` (highest reward along the rollout) are options; selection may normalise
-  values (``selection.py``).
+- The default rollout policy is ``greedy``: with probability 1 − ε the rollout takes
+  the successor of highest utility (ties at random), else a uniformly random action;
+  the thesis' rollouts are uniformly random (``rollout="random"``). Measured on held-out
+  depth-20/22 puzzles (docs/planning.md), greedy rollouts cut TTS's median iterations to
+  a first solution about sevenfold and its worst case from 1.3 s to 0.15 s. They apply
+  every action at each rollout step, so with an expensive ``apply`` (the PyBullet
+  imagination) weigh that cost, or use a short ``horizon``.
+- Rollout score ``best`` (highest reward along the rollout) is an option; selection
+  normalises values by default (``selection.py``).
 
 Determinism: the only randomness is one ``random.Random(seed)``; nothing iterates over a
 hash-ordered container; time is read only to stop on a deadline. A seeded search stopped
@@ -96,7 +102,7 @@ class SearchConfig:
     exploration: float = 0.5  # C in UCT
     recall_weight: float = 0.5  # R in EBUCT (no effect without an experience provider)
     horizon: int = 10  # rollout steps after the new node (0: score the node itself)
-    rollout: Literal["random", "greedy"] = "random"
+    rollout: Literal["random", "greedy"] = "greedy"  # see "Beyond the thesis"
     rollout_epsilon: float = 0.25  # for "greedy": probability of a random step instead
     rollout_score: Literal["final", "best"] = "final"
     normalize_values: bool = True  # rescale means by the reward range seen (selection.py)
