@@ -333,7 +333,16 @@ def _handmade(errors: dict[tuple[str, str, str], list[float]], seconds: dict[str
     by_ds: dict[str, list[TechniqueResult]] = {}
     for (ds, t, v), e in errors.items():
         by_ds.setdefault(ds, []).append(
-            TechniqueResult(t, v, float(sum(e)), 1.5, 0.9, tuple(e), seconds.get(t, 1.0))
+            TechniqueResult(
+                t,
+                v,
+                float(sum(e)),
+                1.5,
+                0.9,
+                tuple(e),
+                seconds.get(t, 1.0),
+                per_object_normalised=tuple(e),  # hand-made: lower bounds of 1
+            )
         )
     return EvaluationResults(
         tuple(

@@ -87,6 +87,8 @@ class RecallError:
     """(n,) Σ_{n ∈ N(s)} |o(s) − o(n)| / k for each covered object s, in ``kept`` order."""
     lower_bound: float
     """The same sum with the true k nearest neighbours in observation space."""
+    per_object_lower_bound: np.ndarray
+    """(n,) each covered object's term of ``lower_bound``, in ``kept`` order."""
     normalised: float
     """total / lower_bound (≥ 1; 1.0 when both are 0, inf when only the bound is 0)."""
     k: int
@@ -177,12 +179,14 @@ def recall_error(
     # bound == 0 only when every object has k exact duplicates in observation space.
     normalised = total / bound if bound > 0 else (1.0 if total == 0 else float("inf"))
     per_object.setflags(write=False)
+    per_bound.setflags(write=False)
     neighbours = idx[nbrs]
     neighbours.setflags(write=False)
     return RecallError(
         total=total,
         per_object=per_object,
         lower_bound=bound,
+        per_object_lower_bound=per_bound,
         normalised=normalised,
         k=k,
         n=n,

@@ -144,6 +144,9 @@ class TechniqueResult:
     failure: str | None = None
     """Short failure code (e.g. "nan-output", "degenerate", "raised") or None."""
     notes: str = ""
+    per_object_normalised: tuple[float, ...] = ()
+    """Each object's error ÷ its own lower bound (1 = its true neighbours): scale-free,
+    so comparable between views, whose observation spaces have different units."""
 
     @classmethod
     def from_recall(
@@ -165,6 +168,10 @@ class TechniqueResult:
             error_normalised=recall.normalised,
             trustworthiness=trustworthiness,
             per_object=tuple(float(v) for v in recall.per_object),
+            per_object_normalised=tuple(
+                float(e / b) if b > 0 else 1.0
+                for e, b in zip(recall.per_object, recall.per_object_lower_bound, strict=True)
+            ),
             seconds=float(seconds),
             n_dropped=recall.n_dropped,
             failure=failure,
@@ -250,6 +257,9 @@ class EvaluationResults:
                             "error_normalised": _finite_or_none(r.error_normalised),
                             "trustworthiness": _finite_or_none(r.trustworthiness),
                             "per_object": [_finite_or_none(v) for v in r.per_object],
+                            "per_object_normalised": [
+                                _finite_or_none(v) for v in r.per_object_normalised
+                            ],
                             "seconds": _finite_or_none(r.seconds),
                             "n_dropped": r.n_dropped,
                             "failure": r.failure,
@@ -272,6 +282,9 @@ class EvaluationResults:
                 error_normalised=r["error_normalised"],
                 trustworthiness=r["trustworthiness"],
                 per_object=tuple(math.nan if v is None else float(v) for v in r["per_object"]),
+                per_object_normalised=tuple(
+                    math.nan if v is None else float(v) for v in r.get("per_object_normalised", [])
+                ),
                 seconds=math.nan if r["seconds"] is None else float(r["seconds"]),
                 n_dropped=int(r["n_dropped"]),
                 failure=r["failure"],
@@ -364,13 +377,16 @@ def _focus_view(ds: DatasetResult) -> str | None:
     return "pq" if "pq" in ds.views else (ds.views[0] if ds.views else None)
 
 
-def _samples(ds: DatasetResult, pairs: Iterable[tuple[str, str, str]]) -> dict[str, np.ndarray]:
-    """name → per-object errors for (name, technique, view) with errors recorded."""
+def _samples(
+    ds: DatasetResult, pairs: Iterable[tuple[str, str, str]], *, normalised: bool = False
+) -> dict[str, np.ndarray]:
+    """name → per-object errors (raw or ÷ lower bound) for (name, technique, view)."""
     out = {}
     for name, t, v in pairs:
         r = ds.get(t, v)
-        if r is not None and r.per_object and all(math.isfinite(x) for x in r.per_object):
-            out[name] = np.asarray(r.per_object)
+        vals = (r.per_object_normalised if normalised else r.per_object) if r else ()
+        if vals and all(math.isfinite(x) for x in vals):
+            out[name] = np.asarray(vals)
     return out
 
 
@@ -379,9 +395,17 @@ def technique_a_table(ds: DatasetResult, view: str) -> dict[tuple[str, str], flo
     return a_table(_samples(ds, ((t, t, view) for t in ds.techniques)))
 
 
-def view_a_table(ds: DatasetResult, technique: str) -> dict[tuple[str, str], float]:
-    """A between views' per-object errors of one technique (Fig 4.8's A-tests)."""
-    return a_table(_samples(ds, ((v, technique, v) for v in ds.views)))
+def view_a_table(
+    ds: DatasetResult, technique: str, *, normalised: bool = True
+) -> dict[tuple[str, str], float]:
+    """A between views' per-object errors of one technique (Fig 4.8's A-tests).
+
+    By default on errors ÷ their lower bounds: raw errors of different views live in
+    observation spaces with different units (Euler angles span ±π, quaternion entries
+    ±1), so their A-test measures the units as much as the embedding. ``normalised=False``
+    gives the thesis' raw comparison."""
+    pairs = ((v, technique, v) for v in ds.views)
+    return a_table(_samples(ds, pairs, normalised=normalised))
 
 
 def total_seconds(ds: DatasetResult, technique: str) -> tuple[float, int]:
@@ -500,7 +524,7 @@ def _finding_views(results: EvaluationResults) -> Finding:
         counts[a_magnitude(a)] = counts.get(a_magnitude(a), 0) + 1
     (x, y), a_max = max(pairs.items(), key=lambda kv: abs(kv[1] - 0.5))
     ours = (
-        f"PCA on {ds.name}, {len(pairs)} view pairs: "
+        f"PCA on {ds.name}, per-object error ÷ lower bound, {len(pairs)} view pairs: "
         + ", ".join(
             f"{counts[m]} {m}" for m in ("negligible", "small", "medium", "large") if m in counts
         )
@@ -986,7 +1010,9 @@ def write_report(
             f"![PCA per view](figures/{f8.name})",
             "",
             "Per-object errors of different views are distances in different observation "
-            "spaces; Fig 4.8 and its A-tests compare them as the thesis did.",
+            "spaces (Fig 4.8 shows them raw, as the thesis did); the A-tests between views "
+            "below compare each object's error ÷ its own lower bound, which is scale-free, "
+            "and then the raw errors as the thesis did.",
             "",
             "## Vargha–Delaney A",
             "",
@@ -995,9 +1021,15 @@ def write_report(
             "",
             a_markdown(technique_a_table(focus, view), focus.techniques),
             "",
-            f"Between views: PCA's per-object errors on {focus.name} (thesis Fig 4.8).",
+            f"Between views: PCA's per-object errors ÷ lower bound on {focus.name} "
+            "(thesis Fig 4.8; scale-free).",
             "",
             a_markdown(view_a_table(focus, "pca"), focus.views),
+            "",
+            f"Between views, raw per-object errors (the thesis' comparison; units differ "
+            f"between views), PCA on {focus.name}:",
+            "",
+            a_markdown(view_a_table(focus, "pca", normalised=False), focus.views),
         ]
 
     timing_fig = plot_timings(results, figures / "timings.png")
