@@ -90,6 +90,13 @@ def register(subparsers: Any) -> None:
         "--moves", type=int, default=31, help="move budget (the resource) per puzzle (default 31)"
     )
     p.add_argument(
+        "--rollout",
+        choices=("greedy", "random"),
+        default="greedy",
+        help="rollout policy of every algorithm: greedy (default, epsilon-greedy on utility) "
+        "or random (uniform, as in the thesis)",
+    )
+    p.add_argument(
         "--stop-on-goal",
         action="store_true",
         help="stop each search at its first solution (faster; plans are not improved)",
@@ -196,7 +203,10 @@ def _run_one(algorithm, start, args, budget, seed, memory) -> dict[str, Any]:
     from onboard.planning.puzzle import EightPuzzle
 
     config = SearchConfig(
-        seed=seed, transpositions=algorithm != "uct", stop_on_goal=args.stop_on_goal
+        seed=seed,
+        transpositions=algorithm != "uct",
+        stop_on_goal=args.stop_on_goal,
+        rollout=args.rollout,
     )
     out = search(
         EightPuzzle(start, moves=args.moves),
@@ -284,12 +294,24 @@ def _targets(summary, depths, algorithms, budget_s) -> list[dict[str, Any]]:
         met = overall is not None and (
             overall["ratio"] <= bound if bound < 1 else overall["ratio"] < bound
         )
+        by_depth = {str(d): _ratio(summary[str(d)], better, worse) for d in depths}
+        met_at = [
+            d
+            for d in depths
+            if by_depth[str(d)] is not None
+            and (
+                by_depth[str(d)]["ratio"] <= bound
+                if bound < 1
+                else by_depth[str(d)]["ratio"] < bound
+            )
+        ]
         targets.append(
             {
                 "target": text + " (median over all instances)",
                 "met": met,
                 "ratio": overall,
-                "ratio_by_depth": {str(d): _ratio(summary[str(d)], better, worse) for d in depths},
+                "ratio_by_depth": by_depth,
+                "met_at_depths": met_at,
             }
         )
     return targets
@@ -302,7 +324,8 @@ def _table(doc: dict[str, Any]) -> str:
     if cfg["iterations"] is not None:
         budget += f", {cfg['iterations']} iterations"
     lines.append(
-        f"8-puzzle, {cfg['instances']} instances per depth, budget {budget}, seed {cfg['seed']}"
+        f"8-puzzle, {cfg['instances']} instances per depth, budget {budget}, seed {cfg['seed']}, "
+        f"{cfg.get('rollout', 'greedy')} rollouts"
     )
     lines.append(
         f"{'depth':>5} {'algo':>6} {'solved':>7} {'iter→1st':>9} {'ms→1st':>8} "
@@ -324,7 +347,16 @@ def _table(doc: dict[str, Any]) -> str:
             )
     lines.append("")
     for t in doc["targets"]:
-        lines.append(f"[{'met' if t['met'] else 'MISSED'}] {t['target']}")
+        line = f"[{'met' if t['met'] else 'MISSED'}] {t['target']}"
+        if t.get("ratio") is not None:
+            line += f": ratio {t['ratio']['ratio']:.2f}"
+        if "ratio_by_depth" in t:
+            parts = []
+            for d, r in t["ratio_by_depth"].items():
+                bound = "≤" if r is not None and r["ratio_is_upper_bound"] else ""
+                parts.append(f"{d}: {'-' if r is None else bound + format(r['ratio'], '.2f')}")
+            line += "; by depth " + ", ".join(parts)
+        lines.append(line)
     return "\n".join(lines)
 
 
@@ -391,6 +423,7 @@ def run(args: argparse.Namespace) -> int:
             "algorithms": algorithms,
             "moves": args.moves,
             "stop_on_goal": args.stop_on_goal,
+            "rollout": args.rollout,
             "search": "SearchConfig defaults (onboard.planning.search)",
         },
         "machine": {
