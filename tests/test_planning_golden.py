@@ -34,7 +34,7 @@ def golden_search(algorithm: str) -> dict:
         for text in OTHER_PUZZLES:  # other puzzles, solved before
             other = parse_state(text)
             experience.add_solution(other, optimal_moves(other))
-    config = SearchConfig(seed=2024, transpositions=algorithm != "uct")
+    config = SearchConfig(seed=2021, transpositions=algorithm != "uct")
     s = Search(EightPuzzle(START), config, experience=experience)
     out = s.run(Budget(iterations=200))
     assert out.stats.stopped_by == "iterations" and out.stats.reproducible

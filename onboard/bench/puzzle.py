@@ -97,6 +97,12 @@ def register(subparsers: Any) -> None:
         "or random (uniform, as in the thesis)",
     )
     p.add_argument(
+        "--horizon",
+        type=int,
+        default=None,
+        help="rollout steps after the new node (default: SearchConfig's, 10)",
+    )
+    p.add_argument(
         "--stop-on-goal",
         action="store_true",
         help="stop each search at its first solution (faster; plans are not improved)",
@@ -129,6 +135,8 @@ def _validate(args: argparse.Namespace) -> tuple[list[int], list[str], float | N
         raise ConfigError(f"budget {budget_s} s", subject="--budget-s", hint="use a positive time")
     if args.memory_puzzles < 0:
         raise ConfigError(f"{args.memory_puzzles}", subject="--memory-puzzles", hint="use >= 0")
+    if args.horizon is not None and not 0 <= args.horizon <= 1000:
+        raise ConfigError(f"{args.horizon} steps", subject="--horizon", hint="use 0..1000")
     if not 0 <= args.moves <= 1000:
         raise ConfigError(f"{args.moves} moves", subject="--moves", hint="use 0..1000")
     algorithms = [a.strip() for a in args.algorithms.split(",") if a.strip()]
@@ -207,6 +215,7 @@ def _run_one(algorithm, start, args, budget, seed, memory) -> dict[str, Any]:
         transpositions=algorithm != "uct",
         stop_on_goal=args.stop_on_goal,
         rollout=args.rollout,
+        **({} if args.horizon is None else {"horizon": args.horizon}),
     )
     out = search(
         EightPuzzle(start, moves=args.moves),
@@ -424,6 +433,7 @@ def run(args: argparse.Namespace) -> int:
             "moves": args.moves,
             "stop_on_goal": args.stop_on_goal,
             "rollout": args.rollout,
+            "horizon": args.horizon,
             "search": "SearchConfig defaults (onboard.planning.search)",
         },
         "machine": {

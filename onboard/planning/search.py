@@ -59,9 +59,10 @@ Beyond the thesis
   the successor of highest utility (ties at random), else a uniformly random action;
   the thesis' rollouts are uniformly random (``rollout="random"``). Measured on held-out
   depth-20/22 puzzles (docs/planning.md), greedy rollouts cut TTS's median iterations to
-  a first solution about sevenfold and its worst case from 1.3 s to 0.15 s. They apply
-  every action at each rollout step, so with an expensive ``apply`` (the PyBullet
-  imagination) weigh that cost, or use a short ``horizon``.
+  a first solution two- to sevenfold and its worst time several-fold. They apply every
+  action at each rollout step, so with an expensive ``apply`` (the PyBullet imagination)
+  weigh that cost. The default horizon of 3 leaves the tree, not the rollout, to find
+  most solutions and keeps rollouts cheap (docs/planning.md has horizons 3 and 10).
 - Rollout score ``best`` (highest reward along the rollout) is an option; selection
   normalises values by default (``selection.py``).
 
@@ -101,7 +102,7 @@ class SearchConfig:
     transpositions: bool = True  # TTS (True) or plain UCT on a tree (False)
     exploration: float = 0.5  # C in UCT
     recall_weight: float = 0.5  # R in EBUCT (no effect without an experience provider)
-    horizon: int = 10  # rollout steps after the new node (0: score the node itself)
+    horizon: int = 3  # rollout steps after the new node (0: score the node itself)
     rollout: Literal["random", "greedy"] = "greedy"  # see "Beyond the thesis"
     rollout_epsilon: float = 0.25  # for "greedy": probability of a random step instead
     rollout_score: Literal["final", "best"] = "final"
