@@ -334,7 +334,7 @@ def _table(doc: dict[str, Any]) -> str:
         budget += f", {cfg['iterations']} iterations"
     lines.append(
         f"8-puzzle, {cfg['instances']} instances per depth, budget {budget}, seed {cfg['seed']}, "
-        f"{cfg.get('rollout', 'greedy')} rollouts"
+        f"{cfg.get('rollout', 'greedy')} rollouts, horizon {cfg.get('horizon')}"
     )
     lines.append(
         f"{'depth':>5} {'algo':>6} {'solved':>7} {'iter→1st':>9} {'ms→1st':>8} "
@@ -372,7 +372,7 @@ def _table(doc: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from onboard.planning import Budget
+    from onboard.planning import Budget, SearchConfig
     from onboard.planning.puzzle import distance_table, format_state, optimal_moves, random_puzzles
 
     depths, algorithms, budget_s = _validate(args)
@@ -433,7 +433,7 @@ def run(args: argparse.Namespace) -> int:
             "moves": args.moves,
             "stop_on_goal": args.stop_on_goal,
             "rollout": args.rollout,
-            "horizon": args.horizon,
+            "horizon": SearchConfig().horizon if args.horizon is None else args.horizon,
             "search": "SearchConfig defaults (onboard.planning.search)",
         },
         "machine": {
