@@ -1,0 +1,11 @@
+"""Clearing obstructions: the planning problem of thesis §3.1.
+
+A swarm exploring a man-made area finds a frontier blocked by a collection of objects;
+a subset of the robots must push them until a path to the far side opens. This package
+holds the parts of that problem that do not depend on the search algorithm:
+
+- ``utility``: the 2D map of an obstruction (objects projected to the ground), the
+  widest-path state utility width_min / width_robot, and reachability of approach poses.
+"""
+
+__all__: list[str] = []

@@ -1,0 +1,902 @@
+"""The widest-path utility of an obstruction state, and reachability (thesis §3.1).
+
+This module owns the *utility* the planner maximises. Thesis §3.1: a state scores
+``width_min / width_robot``, where ``width_min`` is the smallest gap along the best
+path from the robot to the far side of the obstruction, 0 when there is no path, so
+that a score ≥ 1 means a robot can pass. The map is 2D: every object's mesh loses its
+Z (:func:`footprint`).
+
+Where this goes beyond the thesis, which leaves path planning open:
+
+- **The best path is the widest one.** ``width_min`` is taken over *all* paths from the
+  start region to the goal region (the maximin, or bottleneck, path), not over the path
+  some planner happened to find; the score then rises monotonically as a gap opens,
+  which is what biases the search early on.
+- **Clearance.** Free space is a grid of ``resolution_m`` cells; a cell is blocked when
+  its centre lies outside the arena bounds or inside a wall or an object footprint.
+  The clearance width of a free cell is the diameter of the widest disc centred on it
+  that stays inside free space: ``(2·d − 1)·resolution_m``, where ``d`` (cells) is the
+  Euclidean distance from its centre to the nearest blocked cell centre
+  (``scipy.ndimage.distance_transform_edt``); the ``− 1`` is because the obstacle
+  boundary lies half a cell before the blocked centre on each side. A path's width is
+  the smallest clearance width along it; paths are 8-connected, except that a diagonal
+  step may not squeeze between two blocked cells that touch at a corner.
+- **Discretisation error.** Each side of a gap is placed within ±½ cell by the centre
+  rule and a ridge between two cells is sampled at a cell centre, so a gap of true
+  width ``g`` measures ``g − 2·resolution_m < width_m ≤ g + resolution_m``; with
+  boundaries on cell edges it measures ``g`` (odd number of cells across) or
+  ``g − resolution_m`` (even). ``tests/test_obstruction_utility.py`` pins this down.
+  Features thinner than one cell may not block (a leak one or two cells wide, which no
+  robot wider than two cells fits through); every obstacle blocks at least one cell.
+- **Reachability** (:func:`reachable`): whether a robot of a given width can drive from
+  one point to another without touching anything, and how far (the planner's check that
+  an approach pose can be reached without pushing something else, and its drive-distance
+  resource).
+
+Speed: the planner evaluates the utility after every imagined push. A
+:class:`UtilityEvaluator` rasterises the walls once; per call it rasterises the object
+footprints (scanline), runs one distance transform and a binary search for the
+bottleneck over connected-component labellings (``scipy.ndimage.label``). The path, when
+asked for, is a Dijkstra search (``scipy.sparse.csgraph``) inside the cells at least as
+wide as the bottleneck.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import ConvexHull, QhullError
+
+from onboard.errors import ConfigError
+from onboard.objects import ObjectSpec, _parse_obj, _rotation_matrix
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+__all__ = [
+    "DEFAULT_RESOLUTION_M",
+    "EPUCK_WIDTH_M",
+    "SPHERE_POLYGON_SIDES",
+    "Arena",
+    "ClearanceMap",
+    "Reachability",
+    "UtilityEvaluator",
+    "WidestPath",
+    "draw",
+    "footprint",
+    "reachable",
+    "widest_path",
+]
+
+DEFAULT_RESOLUTION_M = 0.005
+"""Grid cell edge (m): 14 cells across an e-puck."""
+
+EPUCK_WIDTH_M = 0.07
+"""Width of an e-puck travelling forwards (m), the thesis' width_robot."""
+
+SPHERE_POLYGON_SIDES = 24
+"""Sides of the regular polygon standing in for a sphere's (disc) footprint."""
+
+Rect = tuple[float, float, float, float]  # (x_min, x_max, y_min, y_max), metres
+Point = tuple[float, float]
+
+_TILT_QUANTUM = 1e-3  # footprint cache key: world-up in body frame, rounded (≈ 0.06°)
+_SQRT2 = math.sqrt(2.0)
+
+
+# --------------------------------------------------------------------------- footprints
+
+
+def footprint(
+    spec: ObjectSpec,
+    position_m: Sequence[float],
+    orientation_xyzw: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+) -> np.ndarray:
+    """The object's outline on the ground: a (K, 2) convex polygon, counter-clockwise.
+
+    ``position_m`` and ``orientation_xyzw`` are the pose of the *body frame* (origin at
+    the centre of mass), as PyBullet's ``getBasePositionAndOrientation`` reports it;
+    note that :func:`onboard.objects.build_body` is given the bounding-box centre
+    instead. The Z of every point is dropped (thesis §3.1): boxes give the hull of their
+    8 rotated corners, meshes the hull of their projected vertices (the shape PyBullet
+    simulates is the convex hulls of the OBJ's groups, whose projection has the same
+    hull), spheres a regular :data:`SPHERE_POLYGON_SIDES`-gon circumscribing the disc
+    (it contains the disc and overshoots by < 1 % of the radius).
+
+    The hull is cached per (spec, tilt): a pose is a tilt (which way is up in the body
+    frame, rounded to 1e-3) followed by a yaw about the world vertical, and only the
+    yaw and the translation are applied per call, so no qhull call is made for an
+    object resting in an orientation already seen.
+    """
+    pos = np.asarray(position_m, dtype=float)
+    rot = _rotation_matrix(orientation_xyzw)
+    if spec.kind == "sphere":
+        centre = pos[:2] + (rot @ np.asarray(spec.bbox_center_m))[:2]
+        return centre + _unit_polygon() * float(spec.radius_m)  # type: ignore[arg-type]
+    up = rot[2, :]  # world +Z expressed in the body frame: invariant under world yaw
+    key = tuple(float(v) for v in np.round(up / _TILT_QUANTUM).astype(np.int64))
+    hull2d, tilt = _tilted_hull(spec, key)  # type: ignore[arg-type]
+    yaw_rot = rot @ tilt.T  # ≈ a rotation about world Z
+    yaw = math.atan2(yaw_rot[1, 0], yaw_rot[0, 0])
+    c, s = math.cos(yaw), math.sin(yaw)
+    return hull2d @ np.array([[c, s], [-s, c]]) + pos[:2]
+
+
+@lru_cache(maxsize=1)
+def _unit_polygon() -> np.ndarray:
+    k = np.arange(SPHERE_POLYGON_SIDES)
+    angles = 2.0 * math.pi * (k + 0.5) / SPHERE_POLYGON_SIDES
+    circumradius = 1.0 / math.cos(math.pi / SPHERE_POLYGON_SIDES)
+    poly = circumradius * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    poly.setflags(write=False)
+    return poly
+
+
+@lru_cache(maxsize=512)
+def _body_points(spec: ObjectSpec) -> np.ndarray:
+    """Points (body frame, m) whose convex hull is the object's (3D) convex hull."""
+    if spec.kind == "box":
+        half = np.asarray(spec.half_extents_m)
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        return signs * half + np.asarray(spec.bbox_center_m)
+    mesh = _parse_obj(str(spec.mesh_path))
+    used = mesh.vertices[np.unique(mesh.triangles)]
+    # The body frame is the file's frame scaled, with the file's origin at mesh_offset_m.
+    pts = used * np.asarray(spec.mesh_scale) + np.asarray(spec.mesh_offset_m)
+    try:
+        return pts[ConvexHull(pts).vertices]
+    except QhullError:  # flat or degenerate: keep every vertex
+        return pts
+
+
+def _swing(up: np.ndarray) -> np.ndarray:
+    """The smallest rotation S with S · up = +Z (so that S⁻¹ is a pure tilt)."""
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(up, z)
+    sin_a, cos_a = float(np.linalg.norm(axis)), float(up @ z)
+    if sin_a < 1e-12:
+        return np.eye(3) if cos_a > 0 else np.diag([1.0, -1.0, -1.0])
+    k = axis / sin_a
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + sin_a * kx + (1 - cos_a) * (kx @ kx)
+
+
+@lru_cache(maxsize=8192)
+def _tilted_hull(spec: ObjectSpec, up_key: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The projected hull (K, 2, counter-clockwise) of the object tilted so that
+    ``up_key`` (world up in body frame, quantised) points up, and that tilt."""
+    up = np.asarray(up_key, dtype=float)
+    up /= np.linalg.norm(up)
+    tilt = _swing(up)
+    xy = (_body_points(spec) @ tilt.T)[:, :2]
+    try:
+        hull = xy[ConvexHull(xy).vertices]  # qhull orders 2D hulls counter-clockwise
+    except QhullError:  # a needle seen end-on: a tiny square around its points
+        c = xy.mean(axis=0)
+        hull = c + 1e-4 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
+    hull.setflags(write=False)
+    tilt.setflags(write=False)
+    return hull, tilt
+
+
+# --------------------------------------------------------------------------- the map
+
+
+def _check_rect(name: str, rect: Sequence[float]) -> Rect:
+    if len(rect) != 4 or not all(math.isfinite(float(v)) for v in rect):
+        raise ConfigError(
+            f"{name} {tuple(rect)!r} must be four finite numbers",
+            subject="arena",
+            hint="give (x_min, x_max, y_min, y_max) in metres",
+        )
+    x0, x1, y0, y1 = (float(v) for v in rect)
+    if not (x0 < x1 and y0 < y1):
+        raise ConfigError(
+            f"{name} {tuple(rect)!r} is empty",
+            subject="arena",
+            hint="give (x_min, x_max, y_min, y_max) with x_min < x_max and y_min < y_max",
+        )
+    return (x0, x1, y0, y1)
+
+
+@dataclass(frozen=True)
+class Arena:
+    """The static part of an obstruction's 2D map.
+
+    An obstruction scenario is typically a corridor along +x (:meth:`corridor`): walls
+    along its sides, objects blocking it around x = 0, robots starting at x < 0 and the
+    goal the far side. The bounds count as walls.
+    """
+
+    bounds: Rect  # (x_min, x_max, y_min, y_max), m; outside is blocked
+    start: Rect  # where robots start (same layout), m
+    goal: Rect  # the far side of the obstruction (same layout), m
+    walls: tuple[tuple[Point, ...], ...] = ()  # static obstacles: polygons (any, non-crossing), m
+    resolution_m: float = DEFAULT_RESOLUTION_M  # grid cell edge
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bounds", _check_rect("bounds", self.bounds))
+        object.__setattr__(self, "start", _check_rect("start region", self.start))
+        object.__setattr__(self, "goal", _check_rect("goal region", self.goal))
+        walls = []
+        for k, w in enumerate(self.walls):
+            pts = np.asarray(w, dtype=float)
+            if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3 or not np.isfinite(pts).all():
+                raise ConfigError(
+                    f"wall {k} is not a polygon of at least 3 finite (x, y) points",
+                    subject="arena",
+                )
+            walls.append(tuple((float(x), float(y)) for x, y in pts))
+        object.__setattr__(self, "walls", tuple(walls))
+        r = self.resolution_m
+        if not (isinstance(r, int | float) and math.isfinite(r) and r > 0):
+            raise ConfigError(f"resolution_m {r!r} must be positive", subject="arena")
+        x0, x1, y0, y1 = self.bounds
+        if (x1 - x0) / r * (y1 - y0) / r > 4e6:
+            raise ConfigError(
+                f"the grid would have {(x1 - x0) * (y1 - y0) / r**2:.3g} cells",
+                subject="arena",
+                hint="use a coarser resolution_m or smaller bounds",
+            )
+
+    @classmethod
+    def corridor(
+        cls,
+        length_m: float = 1.0,
+        width_m: float = 0.3,
+        *,
+        arena_width_m: float | None = None,
+        end_zone_m: float = 0.15,
+        resolution_m: float = DEFAULT_RESOLUTION_M,
+    ) -> Arena:
+        """A corridor along +x centred on the origin: ``length_m`` long, ``width_m``
+        wide; the start region is its first ``end_zone_m``, the goal its last. With
+        ``arena_width_m`` wider than the corridor, walls fill the sides."""
+        half_l, half_w = length_m / 2.0, width_m / 2.0
+        half_a = half_w if arena_width_m is None else arena_width_m / 2.0
+        walls: list[tuple[Point, ...]] = []
+        if half_a > half_w:
+            for lo, hi in ((half_w, half_a), (-half_a, -half_w)):
+                walls.append(((-half_l, lo), (half_l, lo), (half_l, hi), (-half_l, hi)))
+        return cls(
+            bounds=(-half_l, half_l, -half_a, half_a),
+            start=(-half_l, -half_l + end_zone_m, -half_w, half_w),
+            goal=(half_l - end_zone_m, half_l, -half_w, half_w),
+            walls=tuple(walls),
+            resolution_m=resolution_m,
+        )
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True)
+class WidestPath:
+    """The utility of one state (thesis §3.1) and the path that attains it."""
+
+    width_m: float  # max over start→goal paths of the min clearance width; 0: no path
+    score: float  # width_m / robot_width_m, the thesis' utility
+    passable: bool  # score >= 1
+    robot_width_m: float
+    resolution_m: float  # width_m is exact to about one cell (module docstring)
+    path: tuple[Point, ...] | None = None  # cell centres start→goal, collinear runs merged
+    bottleneck_xy: Point | None = None  # where the path is narrowest (with the path only)
+    gap: tuple[Point, Point] | None = None  # a segment of length width_m across it
+
+
+@dataclass(frozen=True)
+class Reachability:
+    """Whether a robot can drive from one point to another; truthy when it can."""
+
+    reachable: bool
+    length_m: float  # drive distance along the grid path; inf when unreachable
+    path: tuple[Point, ...] | None = None  # from_xy, cell centres…, to_xy
+
+    def __bool__(self) -> bool:
+        return self.reachable
+
+
+@dataclass(frozen=True, eq=False)
+class ClearanceMap:
+    """The grid of one state: which cells are free and how far each is from blocked.
+
+    Arrays are padded with a ring of blocked cells; cell (row J, column I) of the padded
+    grid has its centre at ``(x_min + (I − ½)·r, y_min + (J − ½)·r)``.
+    """
+
+    arena: Arena
+    free: np.ndarray = field(repr=False)  # (H, W) bool
+    d2: np.ndarray = field(repr=False)  # (H, W) int: squared distance (cells²) to blocked
+
+    def width_at(self, xy: Sequence[float]) -> float:
+        """Clearance width (m) of the cell containing ``xy``; 0 when blocked."""
+        j, i = _cell_of(self.arena, self.free.shape, xy)
+        return _width_of_d2(int(self.d2[j, i]), self.arena.resolution_m)
+
+
+# --------------------------------------------------------------------------- evaluator
+
+
+class UtilityEvaluator:
+    """Widest-path utility and reachability on one arena, walls rasterised once.
+
+    The constructor takes configuration only and is cheap; every method is pure (no
+    state changes between calls), so results do not depend on call order.
+    """
+
+    def __init__(
+        self,
+        arena: Arena,
+        robot_width_m: float = EPUCK_WIDTH_M,
+        resolution_m: float | None = None,
+    ) -> None:
+        if resolution_m is not None and resolution_m != arena.resolution_m:
+            arena = replace(arena, resolution_m=resolution_m)
+        if not (math.isfinite(robot_width_m) and robot_width_m > 0):
+            raise ConfigError(
+                f"robot_width_m {robot_width_m!r} must be positive", subject="utility"
+            )
+        self.arena = arena
+        self.robot_width_m = float(robot_width_m)
+        r = arena.resolution_m
+        x0, x1, y0, y1 = arena.bounds
+        self._nx = max(1, math.ceil((x1 - x0) / r - 1e-9))
+        self._ny = max(1, math.ceil((y1 - y0) / r - 1e-9))
+        shape = (self._ny + 2, self._nx + 2)
+        blocked = np.ones(shape, dtype=bool)
+        blocked[1:-1, 1:-1] = False
+        xs = x0 + (np.arange(shape[1]) - 0.5) * r
+        ys = y0 + (np.arange(shape[0]) - 0.5) * r
+        blocked[:, xs > x1] = True  # a last column sticking out of the bounds
+        blocked[ys > y1, :] = True
+        for wall in arena.walls:
+            _fill_polygon(blocked, np.asarray(wall), x0, y0, r)
+        blocked.setflags(write=False)
+        self._static = blocked
+        self._start = _rect_mask(arena.start, shape, x0, y0, r)
+        self._goal = _rect_mask(arena.goal, shape, x0, y0, r)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, columns) of the padded grid."""
+        return self._static.shape  # type: ignore[return-value]
+
+    def clearance(self, obstacles: Sequence[np.ndarray] | ClearanceMap) -> ClearanceMap:
+        """Rasterise ``obstacles`` (polygons, m) over the walls and measure clearance."""
+        if isinstance(obstacles, ClearanceMap):
+            if obstacles.arena != self.arena:
+                raise ConfigError("the clearance map is of another arena", subject="utility")
+            return obstacles
+        a = self.arena
+        blocked = self._static.copy()
+        x0, y0 = a.bounds[0], a.bounds[2]
+        simple = []
+        for k, poly in enumerate(obstacles):
+            pts = np.asarray(poly, dtype=float)
+            if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 1 or not np.isfinite(pts).all():
+                raise ConfigError(
+                    f"obstacle {k} is not an array of finite (x, y) points",
+                    subject="utility",
+                    hint="pass polygons as (K, 2) arrays, e.g. from footprint()",
+                )
+            if len(pts) >= 3 and _is_convex(pts):
+                simple.append(pts)
+            else:
+                _fill_polygon(blocked, pts, x0, y0, a.resolution_m)
+        if simple:
+            _fill_convex(blocked, simple, x0, y0, a.resolution_m)
+        free = ~blocked
+        dist = ndimage.distance_transform_edt(free)
+        d2 = np.rint(dist * dist).astype(np.int32)
+        return ClearanceMap(arena=a, free=free, d2=d2)
+
+    def widest_path(
+        self,
+        obstacles: Sequence[np.ndarray] | ClearanceMap,
+        *,
+        with_path: bool = True,
+        start_xy: Sequence[float] | None = None,
+    ) -> WidestPath:
+        """The utility of the state with these obstacles (see :func:`widest_path`)."""
+        cmap = self.clearance(obstacles)
+        free, d2 = cmap.free, cmap.d2
+        r = self.arena.resolution_m
+        if start_xy is None:
+            start = self._start & free
+        else:
+            start = _disc_mask(self.arena, free.shape, start_xy, self.robot_width_m / 2) & free
+        goal = self._goal & free
+        none = WidestPath(0.0, 0.0, False, self.robot_width_m, r)
+        if not start.any() or not goal.any():
+            return none
+        hi = int(min(d2[start].max(), d2[goal].max()))
+        # Candidate thresholds: the squared distances that occur (the answer is one).
+        present = np.flatnonzero(np.bincount(d2[free].ravel(), minlength=hi + 1)[: hi + 1])
+        present = present[present >= 1]
+        if not _joined(d2, 1, start, goal):
+            return none
+        lo_i, hi_i = 0, len(present) - 1  # invariant: present[lo_i] is feasible
+        while lo_i < hi_i:
+            mid = (lo_i + hi_i + 1) // 2
+            if _joined(d2, int(present[mid]), start, goal):
+                lo_i = mid
+            else:
+                hi_i = mid - 1
+        k = int(present[lo_i])
+        width = _width_of_d2(k, r)
+        score = width / self.robot_width_m
+        if not with_path:
+            return WidestPath(width, score, score >= 1.0, self.robot_width_m, r)
+        region = d2 >= k
+        labels, _ = ndimage.label(region, structure=_structure(k))
+        ok = np.zeros(labels.max() + 1, dtype=bool)
+        ok[labels[start]] = True
+        ok &= np.bincount(labels[goal].ravel(), minlength=len(ok)).astype(bool)
+        ok[0] = False
+        region = ok[labels]
+        # Cost per metre grows near obstacles, so the path keeps clear of them except
+        # where it must: its narrowest cell is then the bottleneck, not a grazed wall.
+        width_cells = 2.0 * np.sqrt(d2) - 1.0
+        penalty = 1.0 + (self.robot_width_m / (r * np.maximum(width_cells, 1.0))) ** 2
+        cells = _grid_path(region & start, region & goal, region, free, penalty)
+        widths = width_cells[cells[:, 0], cells[:, 1]]
+        narrow = np.flatnonzero(widths <= widths.min() + 1e-9)
+        runs = np.split(narrow, np.flatnonzero(np.diff(narrow) > 1) + 1)
+        b = cells[int(runs[0][len(runs[0]) // 2])]  # middle of the first narrowest run
+        bxy = _centre(self.arena, b)
+        gap = _gap_segment(self.arena, free, b, int(d2[b[0], b[1]]), width)
+        path = tuple(_centre(self.arena, c) for c in _merge_collinear(cells))
+        return WidestPath(width, score, score >= 1.0, self.robot_width_m, r, path, bxy, gap)
+
+    def reachable(
+        self,
+        obstacles: Sequence[np.ndarray] | ClearanceMap,
+        from_xy: Sequence[float],
+        to_xy: Sequence[float],
+        *,
+        snap_m: float | None = None,
+        with_path: bool = False,
+    ) -> Reachability:
+        """Can the robot drive from ``from_xy`` to ``to_xy`` (see :func:`reachable`)."""
+        cmap = self.clearance(obstacles)
+        a, free, d2 = self.arena, cmap.free, cmap.d2
+        r = a.resolution_m
+        snap = 2.0 * r if snap_m is None else float(snap_m)
+        # Admissible cells: clearance width >= robot width, i.e. (2√k − 1)·r >= w.
+        k_min = max(1, math.ceil(((self.robot_width_m / r + 1.0) / 2.0) ** 2 - 1e-9))
+        ok = d2 >= k_min
+        src = _snap(a, ok, from_xy, snap)
+        dst = _snap(a, ok, to_xy, snap)
+        unreachable = Reachability(False, math.inf, None)
+        if src is None or dst is None:
+            return unreachable
+        labels, _ = ndimage.label(ok, structure=_structure(k_min))
+        lab = labels[src]
+        if lab != labels[dst]:
+            return unreachable
+        region = labels == lab
+        s_mask = np.zeros_like(region)
+        s_mask[src] = True
+        g_mask = np.zeros_like(region)
+        g_mask[dst] = True
+        cells = _grid_path(s_mask, g_mask, region, free, None)
+        pts = np.array(
+            [
+                tuple(map(float, from_xy)),
+                *(_centre(a, c) for c in cells),
+                tuple(map(float, to_xy)),
+            ]
+        )
+        length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+        path = None
+        if with_path:
+            merged = [_centre(a, c) for c in _merge_collinear(cells)]
+            path = (tuple(map(float, from_xy)), *merged, tuple(map(float, to_xy)))
+        return Reachability(True, length, path)
+
+
+def widest_path(
+    arena: Arena,
+    obstacles: Sequence[np.ndarray],
+    *,
+    robot_width_m: float = EPUCK_WIDTH_M,
+    with_path: bool = True,
+    start_xy: Sequence[float] | None = None,
+) -> WidestPath:
+    """The utility of a state: the widest path from the start region to the goal region.
+
+    ``width_m`` is the maximum over 8-connected paths of the minimum clearance width
+    along the path (module docstring), ``score = width_m / robot_width_m`` (0 when start
+    and goal are disconnected), ``passable = score >= 1``. ``start_xy`` replaces the
+    start region by the cells a robot centred there covers (thesis: "from the current
+    position of the robot"). ``with_path=False`` skips the path, the bottleneck and the
+    gap (about half the time). For repeated calls on one arena use
+    :class:`UtilityEvaluator`.
+    """
+    ev = UtilityEvaluator(arena, robot_width_m)
+    return ev.widest_path(obstacles, with_path=with_path, start_xy=start_xy)
+
+
+def reachable(
+    arena: Arena,
+    obstacles: Sequence[np.ndarray],
+    from_xy: Sequence[float],
+    to_xy: Sequence[float],
+    *,
+    robot_width_m: float = EPUCK_WIDTH_M,
+    snap_m: float | None = None,
+    with_path: bool = False,
+) -> Reachability:
+    """Can a robot of ``robot_width_m`` drive from ``from_xy`` to ``to_xy`` untouched?
+
+    It may use the free cells whose clearance width is at least its width (its centre
+    keeps ``robot_width_m / 2`` from everything), 8-connected. An end point whose own
+    cell is too narrow — a robot in contact with the object it just pushed — is moved to
+    the nearest admissible cell within ``snap_m`` (default two cells, the discretisation
+    error). ``length_m`` is the length of the shortest such grid path, from ``from_xy``
+    through cell centres to ``to_xy`` (8-connected steps overestimate a straight line by
+    up to 8 %, ~5 % on average). The result is truthy when reachable.
+    """
+    ev = UtilityEvaluator(arena, robot_width_m)
+    return ev.reachable(obstacles, from_xy, to_xy, snap_m=snap_m, with_path=with_path)
+
+
+# --------------------------------------------------------------------------- grid helpers
+
+
+def _width_of_d2(k: int, r: float) -> float:
+    return 0.0 if k <= 0 else (2.0 * math.sqrt(k) - 1.0) * r
+
+
+_FOUR = ndimage.generate_binary_structure(2, 1)
+_EIGHT = ndimage.generate_binary_structure(2, 2)
+
+
+def _structure(k: int) -> np.ndarray:
+    # Cells with d² >= 2 have no blocked orthogonal neighbour, so 8-connectivity never
+    # squeezes between blocked corners; at d² = 1 it could, and 4-connectivity gives
+    # exactly the no-corner-cutting 8-connected components.
+    return _FOUR if k <= 1 else _EIGHT
+
+
+def _joined(d2: np.ndarray, k: int, start: np.ndarray, goal: np.ndarray) -> bool:
+    labels, n = ndimage.label(d2 >= k, structure=_structure(k))
+    seen = np.zeros(n + 1, dtype=bool)
+    seen[labels[start]] = True
+    seen[0] = False
+    return bool(seen[labels[goal]].any())
+
+
+def _is_convex(poly: np.ndarray) -> bool:
+    """Whether the polygon turns one way only (then every row crosses it at most twice)."""
+    e = np.concatenate([poly[1:], poly[:1]]) - poly
+    f = np.concatenate([e[1:], e[:1]])
+    turn = e[:, 0] * f[:, 1] - e[:, 1] * f[:, 0]
+    return bool(turn.min() >= -1e-15 or turn.max() <= 1e-15)
+
+
+def _fill_polygon(blocked: np.ndarray, poly: np.ndarray, x0: float, y0: float, r: float) -> None:
+    """Block the cells of the padded grid whose centres lie inside ``poly`` (even-odd
+    rule, scanline; any polygon whose edges do not cross). A polygon that covers no
+    centre blocks the cell containing its vertex mean, so that no object is invisible."""
+    h, w = blocked.shape
+    py = poly[:, 1]
+    j_lo = max(1, math.ceil((py.min() - y0) / r + 0.5))
+    j_hi = min(h - 2, math.floor((py.max() - y0) / r + 0.5))
+    if j_lo <= j_hi and len(poly) >= 3:
+        yc = y0 + (np.arange(j_lo, j_hi + 1) - 0.5) * r
+        ax, ay = poly[:, 0], py
+        bx, by = np.concatenate([ax[1:], ax[:1]]), np.concatenate([ay[1:], ay[:1]])
+        # Half-open rule: an edge crosses row y when lo <= y < hi (vertices count once).
+        lo, hi = np.minimum(ay, by)[:, None], np.maximum(ay, by)[:, None]
+        cross = (yc >= lo) & (yc < hi)
+        dy = by - ay
+        slope = np.divide(bx - ax, dy, out=np.zeros_like(dy), where=dy != 0)
+        xs = ax[:, None] + (yc - ay[:, None]) * slope[:, None]
+        counts = cross.sum(axis=0)
+        if counts.max() <= 2:  # convex, or convex on every row: one interval per row
+            intervals = [(np.where(cross, xs, np.inf).min(0), np.where(cross, xs, -np.inf).max(0))]
+        else:
+            xs = np.sort(np.where(cross, xs, np.inf), axis=0)
+            intervals = [(xs[2 * p], xs[2 * p + 1]) for p in range(int(counts.max()) // 2)]
+        filled = False
+        sub = blocked[j_lo : j_hi + 1]
+        for xl, xr in intervals:
+            il = np.maximum(np.ceil((xl - x0) / r + 0.5), 1)  # inf where the row has no pair
+            ir = np.minimum(np.floor((xr - x0) / r + 0.5), w - 2)
+            rows = il <= ir
+            if not rows.any():
+                continue
+            i_min, i_max = int(il[rows].min()), int(ir[rows].max())
+            c = np.arange(i_min, i_max + 1)
+            sub[:, i_min : i_max + 1] |= (c >= il[:, None]) & (c <= ir[:, None])
+            filled = True
+        if filled:
+            return
+    _block_cell(blocked, poly.mean(axis=0), x0, y0, r)
+
+
+def _fill_convex(
+    blocked: np.ndarray, polys: list[np.ndarray], x0: float, y0: float, r: float
+) -> None:
+    """:func:`_fill_polygon` for many polygons at once, each crossing every row at most
+    twice (convex ones: every footprint). One pass of array operations for all of
+    them, which is what keeps the per-state cost flat in the number of objects."""
+    h, w = blocked.shape
+    k_max = max(len(p) for p in polys)
+    n = len(polys)
+    a = np.empty((n, k_max, 2))
+    b = np.empty((n, k_max, 2))
+    for q, p in enumerate(polys):  # edge k runs from a[q, k] to b[q, k]; padding: null edges
+        m = len(p)
+        a[q, :m] = p
+        b[q, : m - 1] = p[1:]
+        a[q, m:] = b[q, m - 1 :] = p[0]
+    j_lo = np.maximum(1, np.ceil((a[:, :, 1].min(axis=1) - y0) / r + 0.5)).astype(np.int64)
+    j_hi = np.minimum(h - 2, np.floor((a[:, :, 1].max(axis=1) - y0) / r + 0.5)).astype(np.int64)
+    span = int(max(1, (j_hi - j_lo + 1).max()))
+    rows = j_lo[:, None] + np.arange(span)  # (n, span)
+    yc = (y0 + (rows - 0.5) * r)[:, None, :]  # (n, 1, span)
+    ax, ay, bx, by = a[:, :, 0:1], a[:, :, 1:2], b[:, :, 0:1], b[:, :, 1:2]  # (n, k, 1)
+    cross = (yc >= np.minimum(ay, by)) & (yc < np.maximum(ay, by))  # (n, k, span)
+    dy = by - ay
+    slope = np.divide(bx - ax, dy, out=np.zeros_like(dy), where=dy != 0)
+    xs = ax + (yc - ay) * slope
+    xl = np.where(cross, xs, np.inf).min(axis=1)  # (n, span)
+    xr = np.where(cross, xs, -np.inf).max(axis=1)
+    il = np.maximum(np.ceil((xl - x0) / r + 0.5), 1)
+    ir = np.minimum(np.floor((xr - x0) / r + 0.5), w - 2)
+    ok = (il <= ir) & (rows <= j_hi[:, None])
+    if ok.any():
+        # Difference array over the rows and columns touched: +1 where a row's run
+        # starts, −1 after it ends; a cumulative sum along each row then fills the runs.
+        rr, cl, cr = rows[ok], il[ok].astype(np.int64), ir[ok].astype(np.int64)
+        r0, c0 = int(rr.min()), int(cl.min())
+        nr, stride = int(rr.max()) - r0 + 1, int(cr.max()) - c0 + 2
+        size = nr * stride
+        base = (rr - r0) * stride - c0
+        diff = np.bincount(base + cl, minlength=size) - np.bincount(base + cr + 1, minlength=size)
+        runs = np.cumsum(diff.reshape(nr, stride), axis=1)[:, :-1] > 0
+        blocked[r0 : r0 + nr, c0 : c0 + stride - 1] |= runs
+    for q in np.flatnonzero(~ok.any(axis=1)):  # covers no centre: block one cell
+        _block_cell(blocked, polys[q].mean(axis=0), x0, y0, r)
+
+
+def _block_cell(blocked: np.ndarray, xy: np.ndarray, x0: float, y0: float, r: float) -> None:
+    h, w = blocked.shape
+    i = math.floor((float(xy[0]) - x0) / r) + 1
+    j = math.floor((float(xy[1]) - y0) / r) + 1
+    if 1 <= i <= w - 2 and 1 <= j <= h - 2:
+        blocked[j, i] = True
+
+
+def _rect_mask(rect: Rect, shape: tuple[int, ...], x0: float, y0: float, r: float) -> np.ndarray:
+    """Cells whose centres lie in ``rect``; if none does, the cell containing its centre."""
+    mask = np.zeros(shape, dtype=bool)
+    i_lo = max(1, math.ceil((rect[0] - x0) / r + 0.5))
+    i_hi = min(shape[1] - 2, math.floor((rect[1] - x0) / r + 0.5))
+    j_lo = max(1, math.ceil((rect[2] - y0) / r + 0.5))
+    j_hi = min(shape[0] - 2, math.floor((rect[3] - y0) / r + 0.5))
+    if i_lo <= i_hi and j_lo <= j_hi:
+        mask[j_lo : j_hi + 1, i_lo : i_hi + 1] = True
+    else:
+        i = math.floor(((rect[0] + rect[1]) / 2 - x0) / r) + 1
+        j = math.floor(((rect[2] + rect[3]) / 2 - y0) / r) + 1
+        if 1 <= i <= shape[1] - 2 and 1 <= j <= shape[0] - 2:
+            mask[j, i] = True
+    return mask
+
+
+def _cell_of(arena: Arena, shape: tuple[int, ...], xy: Sequence[float]) -> tuple[int, int]:
+    r = arena.resolution_m
+    i = math.floor((float(xy[0]) - arena.bounds[0]) / r) + 1
+    j = math.floor((float(xy[1]) - arena.bounds[2]) / r) + 1
+    return (min(max(j, 0), shape[0] - 1), min(max(i, 0), shape[1] - 1))
+
+
+def _centre(arena: Arena, cell: Any) -> Point:
+    r = arena.resolution_m
+    return (
+        arena.bounds[0] + (int(cell[1]) - 0.5) * r,
+        arena.bounds[2] + (int(cell[0]) - 0.5) * r,
+    )
+
+
+def _window(
+    arena: Arena, shape: tuple[int, ...], xy: Sequence[float], radius_m: float
+) -> tuple[slice, slice, np.ndarray]:
+    """Rows, columns and squared centre distances (m²) of the cells near ``xy``."""
+    r = arena.resolution_m
+    j, i = _cell_of(arena, shape, xy)
+    n = math.ceil(radius_m / r) + 1
+    rows = slice(max(0, j - n), min(shape[0], j + n + 1))
+    cols = slice(max(0, i - n), min(shape[1], i + n + 1))
+    xc = arena.bounds[0] + (np.arange(cols.start, cols.stop) - 0.5) * r
+    yc = arena.bounds[2] + (np.arange(rows.start, rows.stop) - 0.5) * r
+    dd = (yc[:, None] - float(xy[1])) ** 2 + (xc[None, :] - float(xy[0])) ** 2
+    return rows, cols, dd
+
+
+def _disc_mask(
+    arena: Arena, shape: tuple[int, ...], xy: Sequence[float], radius_m: float
+) -> np.ndarray:
+    """Cells whose centres lie within ``radius_m`` of ``xy``, at least the one holding it."""
+    mask = np.zeros(shape, dtype=bool)
+    rows, cols, dd = _window(arena, shape, xy, radius_m)
+    mask[rows, cols] = dd <= radius_m * radius_m
+    mask[_cell_of(arena, shape, xy)] = True
+    return mask
+
+
+def _snap(
+    arena: Arena, ok: np.ndarray, xy: Sequence[float], snap_m: float
+) -> tuple[int, int] | None:
+    """The admissible cell holding ``xy``, else the nearest within ``snap_m``, else None."""
+    cell = _cell_of(arena, ok.shape, xy)
+    if ok[cell]:
+        return cell
+    rows, cols, dd = _window(arena, ok.shape, xy, snap_m)
+    dd = np.where(ok[rows, cols] & (dd <= snap_m * snap_m), dd, np.inf)
+    flat = int(np.argmin(dd))
+    if not np.isfinite(dd.flat[flat]):
+        return None
+    dj, di = divmod(flat, dd.shape[1])
+    return (rows.start + dj, cols.start + di)
+
+
+# The four forward neighbour offsets (row, column); the other four are their reverses.
+_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1))
+
+
+def _grid_path(
+    start: np.ndarray,
+    goal: np.ndarray,
+    region: np.ndarray,
+    free: np.ndarray,
+    penalty: np.ndarray | None,
+) -> np.ndarray:
+    """Cells (N, 2: row, column) of the cheapest 8-connected path inside ``region``
+    from any ``start`` cell to any ``goal`` cell. A step costs its length (cells) times
+    the mean ``penalty`` of its two cells (1 without penalty). A diagonal step needs one
+    of the two cells beside it free (no squeezing between blocked corners). The caller
+    guarantees that start and goal are connected in ``region``."""
+    h, w = region.shape
+    index = np.full(region.shape, -1, dtype=np.int64)
+    n = int(region.sum())
+    index[region] = np.arange(n)
+    src, dst, cost = [], [], []
+    for dj, di in _OFFSETS:
+        a = (slice(0, h - dj), slice(max(0, -di), w - max(0, di)))
+        b = (slice(dj, h), slice(max(0, di), w - max(0, -di)))
+        both = region[a] & region[b]
+        if dj and di:
+            side1 = free[slice(0, h - 1), b[1]]  # (row j, column i + di)
+            side2 = free[slice(1, h), a[1]]  # (row j + 1, column i)
+            both &= side1 | side2
+        ia, ib = index[a][both], index[b][both]
+        step = _SQRT2 if (dj and di) else 1.0
+        if penalty is None:
+            c = np.full(len(ia), step)
+        else:
+            c = step * 0.5 * (penalty[a][both] + penalty[b][both])
+        src.append(ia)
+        dst.append(ib)
+        cost.append(c)
+    graph = coo_matrix(
+        (np.concatenate(cost), (np.concatenate(src), np.concatenate(dst))), shape=(n, n)
+    ).tocsr()
+    sources = index[start & region]
+    dist, pred, _ = dijkstra(
+        graph, directed=False, indices=sources, return_predecessors=True, min_only=True
+    )
+    targets = index[goal & region]
+    node = int(targets[np.argmin(dist[targets])])
+    chain = [node]
+    while pred[node] >= 0:
+        node = int(pred[node])
+        chain.append(node)
+    rows, cols = np.nonzero(region)  # the same (row-major) order as index
+    chain_arr = np.asarray(chain[::-1])
+    return np.stack([rows[chain_arr], cols[chain_arr]], axis=1)
+
+
+def _merge_collinear(cells: np.ndarray) -> np.ndarray:
+    if len(cells) <= 2:
+        return cells
+    step = np.diff(cells, axis=0)
+    turn = np.any(step[1:] != step[:-1], axis=1)
+    keep = np.concatenate([[True], turn, [True]])
+    return cells[keep]
+
+
+def _gap_segment(
+    arena: Arena, free: np.ndarray, cell: np.ndarray, k: int, width_m: float
+) -> tuple[Point, Point]:
+    """A segment of length ``width_m`` across the gap at ``cell``: from the boundary of
+    its nearest blocked cell, through the cell centre, to the other side."""
+    r = arena.resolution_m
+    j, i = int(cell[0]), int(cell[1])
+    n = math.isqrt(k) + 2
+    rows = slice(max(0, j - n), min(free.shape[0], j + n + 1))
+    cols = slice(max(0, i - n), min(free.shape[1], i + n + 1))
+    jj, ii = np.mgrid[rows, cols]
+    dd = np.where(free[rows, cols], np.inf, (jj - j) ** 2 + (ii - i) ** 2)
+    flat = int(np.argmin(dd))
+    u = np.array([ii.flat[flat] - i, jj.flat[flat] - j], dtype=float)
+    u /= max(float(np.linalg.norm(u)), 1e-12)
+    c = np.asarray(_centre(arena, cell))
+    near = c + u * (math.sqrt(k) - 0.5) * r
+    far = near - u * width_m
+    return ((float(near[0]), float(near[1])), (float(far[0]), float(far[1])))
+
+
+# --------------------------------------------------------------------------- pictures
+
+
+def draw(
+    ax: Axes,
+    arena: Arena,
+    obstacles: Sequence[np.ndarray],
+    result: WidestPath | None = None,
+    *,
+    title: str | None = None,
+    obstacle_color: str = "tab:orange",
+    path_color: str = "tab:blue",
+) -> Axes:
+    """Draw the map on matplotlib axes: bounds, start and goal regions, walls, object
+    polygons, and (with ``result``) the widest path with its narrowest gap marked by a
+    segment of length ``width_m`` and a label with the width and the score."""
+    from matplotlib.patches import Polygon, Rectangle
+
+    x0, x1, y0, y1 = arena.bounds
+    ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="black", lw=1.5))
+    for rect, colour, name in (
+        (arena.start, "tab:green", "start"),
+        (arena.goal, "tab:red", "goal"),
+    ):
+        ax.add_patch(
+            Rectangle(
+                (rect[0], rect[2]), rect[1] - rect[0], rect[3] - rect[2],
+                fc=colour, alpha=0.12, ec=colour, lw=0.8, label=name,
+            )
+        )  # fmt: skip
+    for wall in arena.walls:
+        ax.add_patch(Polygon(np.asarray(wall), closed=True, fc="0.55", ec="0.3"))
+    for poly in obstacles:
+        ax.add_patch(Polygon(np.asarray(poly), closed=True, fc=obstacle_color, ec="black", lw=0.6))
+    if result is not None and result.path:
+        p = np.asarray(result.path)
+        ax.plot(p[:, 0], p[:, 1], color=path_color, lw=1.5, label="widest path")
+    if result is not None and result.gap is not None and result.bottleneck_xy is not None:
+        g = np.asarray(result.gap)
+        ax.plot(g[:, 0], g[:, 1], color="crimson", lw=2.5, solid_capstyle="butt")
+        bx, by = result.bottleneck_xy
+        ax.annotate(
+            f"{result.width_m * 1000:.0f} mm, score {result.score:.2f}",
+            (bx, by),
+            xytext=(6, 6),
+            textcoords="offset points",
+            color="crimson",
+            fontsize=8,
+        )
+    elif result is not None:
+        ax.text(
+            0.01, 0.99, f"width {result.width_m * 1000:.0f} mm, score {result.score:.2f}",
+            transform=ax.transAxes, va="top", fontsize=8,
+        )  # fmt: skip
+    ax.set_xlim(x0 - 0.02, x1 + 0.02)
+    ax.set_ylim(y0 - 0.02, y1 + 0.02)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    if title:
+        ax.set_title(title)
+    return ax
