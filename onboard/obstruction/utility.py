@@ -298,7 +298,7 @@ class Reachability:
 
     reachable: bool
     length_m: float  # drive distance along the grid path; inf when unreachable
-    path: tuple[Point, ...] | None = None  # from_xy, cell centres…, to_xy
+    path: tuple[Point, ...] | None = None  # from_xy, turning points…, to_xy
 
     def __bool__(self) -> bool:
         return self.reachable
@@ -491,15 +491,13 @@ class UtilityEvaluator:
         pts = np.array(
             [
                 tuple(map(float, from_xy)),
-                *(_centre(a, c) for c in cells),
+                *(_centre(a, c) for c in _merge_collinear(cells)),
                 tuple(map(float, to_xy)),
             ]
         )
+        pts = _pull_string(a, region, pts)
         length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
-        path = None
-        if with_path:
-            merged = [_centre(a, c) for c in _merge_collinear(cells)]
-            path = (tuple(map(float, from_xy)), *merged, tuple(map(float, to_xy)))
+        path = tuple((float(x), float(y)) for x, y in pts) if with_path else None
         return Reachability(True, length, path)
 
 
@@ -518,7 +516,7 @@ def widest_path(
     and goal are disconnected), ``passable = score >= 1``. ``start_xy`` replaces the
     start region by the cells a robot centred there covers (thesis: "from the current
     position of the robot"). ``with_path=False`` skips the path, the bottleneck and the
-    gap (about half the time). For repeated calls on one arena use
+    gap (a third of the time: the planner's inner loop). For repeated calls on one arena use
     :class:`UtilityEvaluator`.
     """
     ev = UtilityEvaluator(arena, robot_width_m)
@@ -541,9 +539,10 @@ def reachable(
     keeps ``robot_width_m / 2`` from everything), 8-connected. An end point whose own
     cell is too narrow — a robot in contact with the object it just pushed — is moved to
     the nearest admissible cell within ``snap_m`` (default two cells, the discretisation
-    error). ``length_m`` is the length of the shortest such grid path, from ``from_xy``
-    through cell centres to ``to_xy`` (8-connected steps overestimate a straight line by
-    up to 8 %, ~5 % on average). The result is truthy when reachable.
+    error). ``length_m`` is the drive distance along the shortest 8-connected grid path
+    from ``from_xy`` through cell centres to ``to_xy``, shortened by string pulling
+    (straight shortcuts over admissible cells): raw 8-connected steps would overestimate
+    a straight line by up to 8 %. The result is truthy when reachable.
     """
     ev = UtilityEvaluator(arena, robot_width_m)
     return ev.reachable(obstacles, from_xy, to_xy, snap_m=snap_m, with_path=with_path)
@@ -806,6 +805,36 @@ def _grid_path(
     rows, cols = np.nonzero(region)  # the same (row-major) order as index
     chain_arr = np.asarray(chain[::-1])
     return np.stack([rows[chain_arr], cols[chain_arr]], axis=1)
+
+
+def _pull_string(arena: Arena, region: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Shortcut the polyline ``pts`` wherever a straight segment stays in ``region``
+    (greedy string pulling): 8-connected grid paths are up to 8 % longer than the
+    straight line, a pulled one is within a cell or so of the shortest path."""
+    out = [pts[0]]
+    i = 0
+    while i < len(pts) - 1:
+        j = len(pts) - 1
+        while j > i + 1 and not _segment_inside(arena, region, pts[i], pts[j]):
+            j -= 1
+        out.append(pts[j])
+        i = j
+    return np.asarray(out)
+
+
+def _segment_inside(arena: Arena, region: np.ndarray, p: np.ndarray, q: np.ndarray) -> bool:
+    """Whether every cell the segment p→q passes (sampled every ¼ cell) is in region."""
+    r = arena.resolution_m
+    n = max(2, math.ceil(4.0 * float(np.hypot(*(q - p))) / r) + 1)
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    xy = p + t * (q - p)
+    i = np.floor((xy[:, 0] - arena.bounds[0]) / r).astype(np.int64) + 1
+    j = np.floor((xy[:, 1] - arena.bounds[2]) / r).astype(np.int64) + 1
+    h, w = region.shape
+    if i.min() < 0 or j.min() < 0 or i.max() >= w or j.max() >= h:
+        return False
+    inner = region[j[1:-1], i[1:-1]]  # the end points may be snapped, off the region
+    return bool(inner.all())
 
 
 def _merge_collinear(cells: np.ndarray) -> np.ndarray:
