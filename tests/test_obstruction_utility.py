@@ -383,9 +383,9 @@ def test_halving_the_resolution_changes_the_width_by_at_most_about_two_cells(spe
     coarse = _COARSE.widest_path(polys, with_path=False)
     if fine.width_m == 0.0 or coarse.width_m == 0.0:
         # Gaps under a coarse cell may open or close: only tiny widths may differ so.
-        assert max(fine.width_m, coarse.width_m) <= 2.5 * 2 * R
+        assert max(fine.width_m, coarse.width_m) <= 2 * (2 * R)
     else:
-        assert abs(fine.width_m - coarse.width_m) <= 2.5 * 2 * R
+        assert abs(fine.width_m - coarse.width_m) <= 2 * (2 * R)
 
 
 # --------------------------------------------------------------------------- pictures
