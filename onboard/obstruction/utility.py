@@ -516,7 +516,7 @@ def widest_path(
     and goal are disconnected), ``passable = score >= 1``. ``start_xy`` replaces the
     start region by the cells a robot centred there covers (thesis: "from the current
     position of the robot"). ``with_path=False`` skips the path, the bottleneck and the
-    gap (a third of the time: the planner's inner loop). For repeated calls on one arena use
+    gap (under half the time: for the planner's inner loop). For repeated calls on one arena use
     :class:`UtilityEvaluator`.
     """
     ev = UtilityEvaluator(arena, robot_width_m)
