@@ -3,8 +3,8 @@
 Several dataset folders may be given; their objects are pooled (the combined set is the
 primitive and the complex folders together: the catalogue gives an object the same id
 in every set, so pooling and generating ``--set combined`` give the same objects). The
-dataset fingerprint in the manifest is the sha256 over the sorted object ids and their
-``samples.npz`` digests: the same logs give the same fingerprint on every machine.
+dataset fingerprint in the manifest is the sha256 over the sorted object ids and the
+bytes of their logged arrays: the same logs give the same fingerprint on every machine.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from onboard.dataset import SAMPLES_NPZ, Dataset, ObjectLog, open_dataset
+from onboard.dataset import Dataset, ObjectLog, open_dataset
 from onboard.errors import ConfigError
 from onboard.recall.model import RecallModel, fit_pca
 from onboard.recall.views import TIME_POINTS_S, VIEWS, observation_matrix
@@ -45,18 +45,17 @@ def load_logs(data_dirs: Sequence[str | Path]) -> tuple[list[ObjectLog], list[Da
     return logs, datasets
 
 
-def dataset_fingerprint(datasets: Sequence[Dataset], object_ids: Sequence[str]) -> str:
-    wanted = set(object_ids)
+def dataset_fingerprint(logs: Sequence[ObjectLog]) -> str:
+    """sha256 over the sorted object ids and the bytes of their logged arrays: the same
+    logs give the same fingerprint on every machine, whatever the files' timestamps."""
     h = hashlib.sha256()
-    pairs = []
-    for ds in datasets:
-        for oid in ds.object_ids:
-            if oid in wanted:
-                digest = hashlib.sha256((ds.object_dir(oid) / SAMPLES_NPZ).read_bytes())
-                pairs.append((oid, digest.hexdigest()))
-                wanted.discard(oid)
-    for oid, dig in sorted(pairs):
-        h.update(f"{oid}:{dig}\n".encode())
+    for log in sorted(logs, key=lambda lg: lg.object_id):
+        d = hashlib.sha256()
+        for arr in (log.time_s, log.samples, log.contact):
+            a = np.ascontiguousarray(arr)
+            d.update(f"{a.dtype.str}{a.shape}".encode())
+            d.update(a.tobytes())
+        h.update(f"{log.object_id}:{d.hexdigest()}\n".encode())
     return h.hexdigest()
 
 
@@ -78,7 +77,7 @@ def fit_model(
     ids = [log.object_id for log in logs]
     t0 = time.perf_counter()
     x = observation_matrix(logs, view, time_points_s=TIME_POINTS_S)
-    fingerprint = dataset_fingerprint(datasets, ids)
+    fingerprint = dataset_fingerprint(logs)
     protocol = datasets[0].manifest.get("protocol", {})
     model = fit_pca(
         x,
@@ -90,7 +89,12 @@ def fit_model(
         meta={
             "dataset_fingerprint": fingerprint,
             "datasets": [
-                {"path": str(d.root), "set": d.manifest.get("set"), "seed": d.manifest.get("seed")}
+                {
+                    "path": str(d.root),
+                    "set": d.manifest.get("set"),
+                    "seed": d.manifest.get("seed"),
+                    "objects": d.manifest.get("objects_requested"),
+                }
                 for d in datasets
             ],
             "protocol": protocol,
@@ -122,6 +126,12 @@ def _measure(model: RecallModel, x: np.ndarray) -> dict[str, Any]:
         "E_2d": round(float(e2.total), 4),
         "E_2d_normalised": round(float(e2.normalised), 4),
         "similarity_scale": round(model.similarity_scale, 6),
+        # How the error falls with the dimension (first d components of the same basis).
+        "E_normalised_by_dimension": {
+            str(d): round(float(recall_error(x, y[:, :d], k=5).normalised), 4)
+            for d in sorted({1, 2, 3, 5, 10, 20, model.n_components})
+            if d <= model.n_components
+        },
     }
 
 
@@ -158,6 +168,21 @@ chapter 4). Built by `onboard recall fit`; every number here is measured by it.
   {card["explained_variance_ratio"]:.1%}; per component
   {", ".join(f"{v:.1%}" for v in ev)} of the retained variance).
 
+## Regenerate
+
+```sh
+"""
+        + "".join(
+            f"sim-hw dataset --set {d['set']} --objects {d['objects']} --seed {d['seed']} "
+            f"--no-csv --no-mcap --workers 2 --out {d['path']}\n"
+            for d in model.meta["datasets"]
+        )
+        + f"""{model.meta.get("command") or "onboard recall fit"}
+```
+
+The dataset logs are not committed (about 7 MB per object); the commands above
+regenerate them bit for bit (same fingerprint) on the same versions.
+
 ## What it measures
 
 Recall error E(t) of thesis §4.6 (k = 5) over the memory's own objects:
@@ -166,6 +191,9 @@ Recall error E(t) of thesis §4.6 (k = 5) over the memory's own objects:
 |---|---|---|
 | the shipped basis (d = {model.n_components}) | {card["E"]:.3f} | {card["E_normalised"]:.3f} |
 | its first 2 components (the thesis' PCA) | {card["E_2d"]:.3f} | {card["E_2d_normalised"]:.3f} |
+
+E ÷ lower bound with the first d components of the basis:
+{" · ".join(f"d = {d}: {v:.3f}" for d, v in card["E_normalised_by_dimension"].items())}.
 
 The lower bound ({card["E_lower_bound"]:.3f}) is the same sum over each object's true 5
 nearest neighbours in observation space. Similarity of two objects whose RRVs are d

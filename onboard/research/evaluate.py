@@ -55,7 +55,7 @@ def load_sets(data_dirs: Sequence[str | Path], *, combine: bool = True) -> list[
                 hint="generate more objects with sim-hw dataset",
             )
         meta = {
-            "fingerprint": dataset_fingerprint([ds], [lg.object_id for lg in logs]),
+            "fingerprint": dataset_fingerprint(logs),
             "seed": ds.manifest.get("seed"),
             "command": f"sim-hw dataset --set {name} "
             f"--objects {ds.manifest.get('objects_requested')} "
@@ -72,7 +72,7 @@ def load_sets(data_dirs: Sequence[str | Path], *, combine: bool = True) -> list[
         ]
         datasets = prim.meta["datasets"] + comp.meta["datasets"]
         meta = {
-            "fingerprint": dataset_fingerprint(datasets, [lg.object_id for lg in logs]),
+            "fingerprint": dataset_fingerprint(logs),
             "seed": prim.meta["seed"],
             "command": f"union of {prim.folders[0]} and {comp.folders[0]}",
             "datasets": datasets,

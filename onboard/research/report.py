@@ -583,7 +583,8 @@ def _entry_table(ds: DatasetResult, what: str) -> str:
             s = "—" if r.error_normalised is None else f"{r.error_normalised:.3f}"
         else:
             s = "—" if r.trustworthiness is None else f"{r.trustworthiness:.3f}"
-        return s + (f" **[{r.failure}]**" if r.failure else "")
+        # Only the failure's code in the cell; the full message is in the notes list.
+        return s + (f" **[{r.failure.split(':', 1)[0]}]**" if r.failure else "")
 
     return _md_table(
         ["technique", *ds.views],
@@ -737,7 +738,7 @@ def plot_errors(ds: DatasetResult, path: Path) -> Path:
                 text_e[i][j] = text_n[i][j] = "not run"
                 continue
             failed[i, j] = r.failure is not None
-            code = f"\n{r.failure[:14]}" if r.failure else ""
+            code = f"\n{r.failure.split(':', 1)[0]}" if r.failure else ""
             if r.error is not None:
                 raw[i, j] = r.error
             if r.error_normalised is not None and math.isfinite(r.error_normalised):
@@ -809,7 +810,8 @@ def plot_object_errors_by_technique(ds: DatasetResult, view: str, path: Path) ->
     fig = _figure(max(6.0, 0.8 * len(techs) + 2), 4.2)
     ax = fig.subplots()
     labels = [
-        _label(t) + (f" [{r.failure}]" if (r := ds.get(t, view)) and r.failure else "")
+        _label(t)
+        + (f" [{r.failure.split(':', 1)[0]}]" if (r := ds.get(t, view)) and r.failure else "")
         for t in techs
     ]
     _boxplot(ax, labels, [_per_object(ds.get(t, view)) for t in techs])
