@@ -1,0 +1,225 @@
+"""The imagination: pushes imagined in an onboard PyBullet world (thesis §3.1).
+
+"As the objects can be identified a physics simulation of the obstruction can be
+initialised, allowing robots to predict the result of various interactions." The
+imagination holds one PyBullet DIRECT world built from the object map with the shared
+scene builder (:func:`onboard.obstruction.world.build_scene`) and one e-puck, and
+answers: *from this state, what does this push do?*
+
+* **State** (:class:`ImaginedState`): every object's body pose and the robot's pose.
+  Objects are at rest between pushes, so the poses are the whole physical state.
+* **Push** (:class:`PushAction`): an object, a push direction in the arena frame
+  (0 = towards +x, 1 = +y, 2 = −x, 3 = −y), a lateral offset as a fraction of the face
+  width, and a duration. The robot is placed at the approach pose — :data:`APPROACH_GAP_M`
+  from the object's footprint on the side opposite the push, facing along it — and
+  drives at full speed for the duration; then the world settles (until every object is
+  slower than 1 mm/s, at most :data:`SETTLE_MAX_S`).
+* **Reachability**: before a push the robot must be able to drive from where it is to
+  the approach pose without touching anything (:meth:`UtilityEvaluator.reachable`);
+  otherwise the push is a no-op (the planner marks no-ops invalid). The path length is
+  the push's drive cost.
+* **Branching** by pose resets: every :meth:`Imagination.push` first resets all bodies
+  to the state's poses with zero velocity, so results depend only on (state, action) —
+  deterministic, whatever was imagined before. Measured pushes per second:
+  ``onboard bench obstruction``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from onboard.epuck import EPUCK1, EPuckSpec, drive
+from onboard.obstruction.utility import UtilityEvaluator, WidestPath
+from onboard.obstruction.world import ObstructionScene, PlacedObject, RobotPose, build_scene
+from onboard.physics import PhysicsConfig, PhysicsWorld
+
+__all__ = [
+    "APPROACH_GAP_M",
+    "SETTLE_MAX_S",
+    "Imagination",
+    "ImaginedState",
+    "PushAction",
+    "PushOutcome",
+]
+
+APPROACH_GAP_M = 0.01
+SETTLE_MAX_S = 1.0
+_REST_SPEED_M_S = 0.001
+_PARK_XY_M = (50.0, 50.0)
+_DIRECTIONS = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
+
+
+@dataclass(frozen=True)
+class PushAction:
+    object_index: int
+    direction: int  # 0 +x, 1 +y, 2 −x, 3 −y (arena frame)
+    offset: float  # fraction of the face width, positive to the push's left
+    duration_s: float
+
+    @property
+    def name(self) -> str:
+        return f"o{self.object_index}:d{self.direction}:x{self.offset:+.1f}:t{self.duration_s:g}"
+
+
+@dataclass(frozen=True)
+class ImaginedState:
+    """Object body poses (in scene order) and the robot's pose; objects at rest."""
+
+    positions_m: tuple[tuple[float, float, float], ...]
+    orientations_xyzw: tuple[tuple[float, float, float, float], ...]
+    robot: RobotPose
+
+    def placed(self, scene: ObstructionScene) -> list[PlacedObject]:
+        return [
+            PlacedObject(o.spec, p, q)
+            for o, p, q in zip(scene.objects, self.positions_m, self.orientations_xyzw, strict=True)
+        ]
+
+
+@dataclass(frozen=True)
+class PushOutcome:
+    state: ImaginedState
+    reached: bool  # the robot could reach the approach pose
+    drive_m: float  # path length to the approach pose
+    push_m: float  # distance the robot drove while pushing
+
+
+class Imagination:
+    """One imagined world for one obstruction scene.
+
+    Lifecycle: the constructor takes configuration only; ``open()`` (or ``with``) builds
+    the world; ``close()`` is idempotent.
+    """
+
+    def __init__(
+        self,
+        scene: ObstructionScene,
+        *,
+        robot: EPuckSpec = EPUCK1,
+        physics: PhysicsConfig | None = None,
+    ) -> None:
+        self.scene = scene
+        self.robot_spec = robot
+        self.physics = physics or PhysicsConfig()
+        self.evaluator = UtilityEvaluator(scene.arena, robot.width_m, scene.arena.resolution_m)
+        self._world: PhysicsWorld | None = None
+        self.pushes = 0
+        self.physics_steps = 0
+
+    # -- lifecycle ------------------------------------------------------------------
+    def open(self) -> Imagination:
+        if self._world is None:
+            self._world = PhysicsWorld(self.physics).open()
+            parked = ObstructionScene(
+                self.scene.name,
+                self.scene.arena,
+                self.scene.objects,
+                (RobotPose(*_PARK_XY_M, 0.0),),
+            )
+            built = build_scene(self._world, parked, robot=self.robot_spec)
+            self._objects = built.object_ids
+            self._robot = built.robots[0]
+        return self
+
+    def close(self) -> None:
+        if self._world is not None:
+            self._world.close()
+            self._world = None
+
+    def __enter__(self) -> Imagination:
+        return self.open()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- states ---------------------------------------------------------------------
+    def initial_state(self) -> ImaginedState:
+        s = self.scene
+        return ImaginedState(
+            tuple(tuple(o.position_m) for o in s.objects),
+            tuple(tuple(o.orientation_xyzw) for o in s.objects),
+            s.robots[0],
+        )  # type: ignore[arg-type]
+
+    def footprints(self, state: ImaginedState) -> list[np.ndarray]:
+        return [o.footprint() for o in state.placed(self.scene)]
+
+    def utility(self, state: ImaginedState, *, with_path: bool = False) -> WidestPath:
+        return self.evaluator.widest_path(self.footprints(state), with_path=with_path)
+
+    # -- pushes ---------------------------------------------------------------------
+    def approach_pose(self, state: ImaginedState, action: PushAction) -> RobotPose:
+        """Where the robot starts a push: behind the footprint, facing the push."""
+        poly = self.footprints(state)[action.object_index]
+        nx, ny = _DIRECTIONS[action.direction]
+        tx, ty = -ny, nx  # the push's left
+        along = poly @ np.array([nx, ny])
+        across = poly @ np.array([tx, ty])
+        width = float(across.max() - across.min())
+        mid = 0.5 * float(across.max() + across.min())
+        back = float(along.min()) - APPROACH_GAP_M - self.robot_spec.body_radius_m
+        lateral = mid + action.offset * width
+        return RobotPose(nx * back + tx * lateral, ny * back + ty * lateral, math.atan2(ny, nx))
+
+    def push(self, state: ImaginedState, action: PushAction) -> PushOutcome:
+        """Imagine one push from ``state``; deterministic in (state, action)."""
+        import pybullet as p
+
+        world = self.open()._world
+        assert world is not None
+        c = world.client_id
+        target = self.approach_pose(state, action)
+        reach = self.evaluator.reachable(
+            self.footprints(state),
+            (state.robot.x_m, state.robot.y_m),
+            (target.x_m, target.y_m),
+            snap_m=0.02,  # after a push the robot touches the object it pushed
+        )
+        if not reach.reachable:
+            return PushOutcome(state, False, 0.0, 0.0)
+        for body, pos, orn in zip(
+            self._objects, state.positions_m, state.orientations_xyzw, strict=True
+        ):
+            p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=c)
+            p.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0), physicsClientId=c)
+        rb = self._robot
+        z = self.robot_spec.wheel_radius_m
+        p.resetBasePositionAndOrientation(
+            rb.body_id,
+            (target.x_m, target.y_m, z),
+            (0.0, 0.0, math.sin(target.yaw_rad / 2), math.cos(target.yaw_rad / 2)),
+            physicsClientId=c,
+        )
+        p.resetBaseVelocity(rb.body_id, (0, 0, 0), (0, 0, 0), physicsClientId=c)
+        for j in (rb.left_wheel_joint, rb.right_wheel_joint):
+            p.resetJointState(rb.body_id, j, 0.0, 0.0, physicsClientId=c)
+        vmax = self.robot_spec.max_wheel_rad_s
+        drive(rb, vmax, vmax)
+        n = world.steps_for(action.duration_s)
+        world.step(n)
+        drive(rb, 0.0, 0.0)
+        settle = 0
+        max_settle = world.steps_for(SETTLE_MAX_S)
+        while settle < max_settle:
+            world.step(10)
+            settle += 10
+            if all(
+                np.linalg.norm(p.getBaseVelocity(b, physicsClientId=c)[0]) < _REST_SPEED_M_S
+                for b in self._objects
+            ):
+                break
+        self.physics_steps += n + settle
+        self.pushes += 1
+        poses = [p.getBasePositionAndOrientation(b, physicsClientId=c) for b in self._objects]
+        rpos, rorn = p.getBasePositionAndOrientation(rb.body_id, physicsClientId=c)
+        ryaw = p.getEulerFromQuaternion(rorn)[2]
+        pushed = math.hypot(rpos[0] - target.x_m, rpos[1] - target.y_m)
+        new = ImaginedState(
+            tuple(tuple(float(v) for v in pp) for pp, _ in poses),
+            tuple(tuple(float(v) for v in q) for _, q in poses),
+            RobotPose(float(rpos[0]), float(rpos[1]), float(ryaw)),
+        )  # type: ignore[arg-type]
+        return PushOutcome(new, True, float(reach.length_m), pushed)
