@@ -11,6 +11,7 @@ import importlib
 import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from onboard import __version__
@@ -34,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     _add_recall(commands)
+    _add_plan(commands)
 
     bench = commands.add_parser(
         "bench",
@@ -96,6 +98,78 @@ def _cmd_recall_evaluate(args: argparse.Namespace) -> int:
     else:
         print(f"report: {summary['report']}", file=sys.stderr)
     return 0
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from onboard.obstruction.plan import draw_plan, load_scene, plan_scene
+
+    scene = load_scene(args.scenario, args.scenarios)
+    experience = None
+    if args.memory:
+        from onboard.obstruction.experience import load_provider
+
+        experience = load_provider(args.memory, scene)
+    doc, before, after = plan_scene(
+        scene,
+        algo=args.algo,
+        budget_s=args.budget_s,
+        iterations=args.iterations,
+        seed=args.seed,
+        experience=experience,
+    )
+    if args.out:
+        Path(args.out).write_text(json.dumps(doc, indent=1) + "\n")
+    if args.png:
+        draw_plan(
+            scene,
+            before,
+            after,
+            args.png,
+            title=f"{scene.name}: {args.algo}, {len(doc['actions'])} pushes",
+        )
+    if args.json:
+        emit_json(doc)
+    else:
+        print(
+            f"{scene.name}: {args.algo} {'reaches' if doc['reaches_goal'] else 'does not reach'} "
+            f"the goal, utility {doc['initial_utility']:.2f} → {doc['predicted_utility']:.2f}, "
+            f"{len(doc['actions'])} pushes, {doc['imagined_pushes']} imagined in "
+            f"{doc['wall_s']:.1f} s"
+        )
+        for a in doc["actions"]:
+            print(
+                f"  push {a['object_id']} dir {a['direction']} offset {a['offset']:+.1f} "
+                f"for {a['duration_s']:g} s"
+            )
+    return 0
+
+
+def _add_plan(commands: argparse._SubParsersAction) -> None:
+    p = commands.add_parser(
+        "plan",
+        help="plan one obstruction scenario offline in the imagination (json)",
+        description="Search for pushes that open a path at least as wide as the robot, "
+        "imagining each push in PyBullet.",
+        epilog="example: onboard plan --scenario one-box --algo tts --budget-s 5 --json",
+    )
+    p.add_argument(
+        "--scenario", required=True, help="scenario name (in --scenarios) or a scene JSON file"
+    )
+    p.add_argument(
+        "--scenarios",
+        default="models/scenarios",
+        metavar="DIR",
+        help="folder of scenario JSON files (default models/scenarios)",
+    )
+    p.add_argument("--algo", default="tts", choices=["uct", "tts", "ebtts"])
+    p.add_argument("--budget-s", type=float, default=5.0, help="wall-clock budget")
+    p.add_argument("--iterations", type=int, default=None, help="iteration budget")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--memory", default=None, metavar="FILE", help="experience memory (ebtts)")
+    p.add_argument("--out", default=None, metavar="PLAN.json", help="write the plan here")
+    p.add_argument("--png", default=None, metavar="FILE", help="draw before/after")
+    p.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    p.set_defaults(func=_cmd_plan)
 
 
 def _add_recall(commands: argparse._SubParsersAction) -> None:
