@@ -1,0 +1,138 @@
+"""The imagination, the obstruction domain, onboard plan and sim-hw's plan execution."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from onboard.objects import box_spec
+from onboard.obstruction.domain import ObstructionDomain
+from onboard.obstruction.imagination import Imagination, PushAction
+from onboard.obstruction.plan import load_scene, plan_scene, replay_plan
+from onboard.obstruction.utility import Arena
+from onboard.obstruction.world import ObstructionScene, RobotPose, resting_pose
+from sim_hw.execute import execute_plan
+
+ARENA = Arena.corridor(1.2, 0.3, arena_width_m=0.5)
+BOX = box_spec("test-box", (0.04, 0.1, 0.025))  # 8 × 20 × 5 cm, 0.16 kg
+SMALL = box_spec("test-small", (0.03, 0.05, 0.025))
+
+
+@pytest.fixture(scope="module")
+def scene() -> ObstructionScene:
+    return ObstructionScene(
+        "test-two",
+        ARENA,
+        (resting_pose(BOX, 0.0, 0.04), resting_pose(SMALL, 0.05, -0.09)),
+        (RobotPose(-0.45, 0.0, 0.0),),
+    )
+
+
+def test_a_push_is_deterministic_and_independent_of_earlier_pushes(scene):
+    a, b = PushAction(0, 0, 0.3, 2.0), PushAction(1, 0, 0.0, 2.0)
+    with Imagination(scene) as im:
+        s0 = im.initial_state()
+        first = im.push(s0, a).state
+        im.push(s0, b)
+        im.push(first, b)
+        again = im.push(s0, a).state
+    assert first == again
+    with Imagination(scene) as fresh:
+        assert fresh.push(fresh.initial_state(), a).state == first
+
+
+def test_a_push_moves_its_object_along_the_push_direction(scene):
+    with Imagination(scene) as im:
+        s0 = im.initial_state()
+        out = im.push(s0, PushAction(0, 0, 0.0, 2.0))
+    assert out.reached
+    dx = out.state.positions_m[0][0] - s0.positions_m[0][0]
+    assert dx > 0.05
+    assert out.push_m > 0.05 and out.drive_m > 0.3
+
+
+def test_a_push_whose_approach_pose_cannot_be_reached_changes_nothing(scene):
+    with Imagination(scene) as im:
+        s0 = im.initial_state()
+        out = im.push(s0, PushAction(0, 2, 0.0, 2.0))  # from the far side: blocked
+    assert not out.reached
+    assert out.state == s0
+
+
+def test_domain_keys_quantise_poses_and_unreachable_pushes_are_noops(scene):
+    with Imagination(scene) as im:
+        d = ObstructionDomain(im)
+        s0 = d.initial_state()
+        assert d.key(s0) == d.key(im.initial_state())
+        t = d.apply(s0, PushAction(0, 2, 0.0, 2.0))
+        assert d.key(t.state) == d.key(s0) and t.cost == 0.0
+        assert len(d.actions(s0)) == 2 * 4 * 3
+        assert d.utility(s0) < 1.0 and not d.is_goal(s0)
+
+
+def test_a_seeded_plan_with_an_iteration_budget_is_reproducible(scene):
+    a, _, end_a = plan_scene(scene, algo="tts", budget_s=None, iterations=12, seed=3)
+    b, _, end_b = plan_scene(scene, algo="tts", budget_s=None, iterations=12, seed=3)
+    assert a["actions"] == b["actions"] and end_a == end_b
+    assert a["stats"]["iterations"] == b["stats"]["iterations"] == 12
+    assert a["stats"]["nodes"] == b["stats"]["nodes"]
+
+
+def test_plan_cli_prints_the_plan_and_draws_it(scene, tmp_path):
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps(scene.to_dict()))
+    png = tmp_path / "plan.png"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "onboard",
+            "plan",
+            "--scenario",
+            str(path),
+            "--algo",
+            "tts",
+            "--iterations",
+            "20",
+            "--budget-s",
+            "60",
+            "--json",
+            "--png",
+            str(png),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["scenario"] == "test-two" and doc["initial_utility"] < 1.0
+    assert doc["predicted_utility"] >= doc["initial_utility"]
+    for act in doc["actions"]:
+        assert {"object_id", "direction", "offset", "duration_s"} <= set(act)
+    assert png.stat().st_size > 5000
+
+
+def test_unknown_scenario_names_the_file_and_the_known_ones(tmp_path):
+    with pytest.raises(Exception, match="nope"):
+        load_scene("nope", tmp_path)
+
+
+def test_execution_drives_to_the_approach_pose_and_pushes(scene):
+    plan = {"actions": [{"object_index": 0, "direction": 0, "offset": 0.3, "duration_s": 2.0}]}
+    rep = execute_plan(scene, replay_plan(scene, plan))
+    (push,) = rep.pushes
+    assert push["reachable"] and push["arrived"]
+    assert push["approach_error_m"] < 0.02
+    assert rep.achieved_utility > rep.initial_utility
+
+
+def test_a_plan_that_does_not_fit_the_scene_is_rejected(scene):
+    with pytest.raises(Exception, match="does not fit"):
+        replay_plan(
+            scene,
+            {"actions": [{"object_index": 7, "direction": 0, "offset": 0.0, "duration_s": 1.0}]},
+        )
