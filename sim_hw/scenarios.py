@@ -1,0 +1,522 @@
+"""The obstruction scenarios: named, deterministic scenes of growing difficulty (thesis §3.1).
+
+Every scenario is a corridor along +x (:meth:`Arena.corridor`: 1.2 m long, 0.30 m wide,
+lined by 5 cm walls inside a 0.40 m arena), blocked around x = 0 by objects that an
+e-puck (Ø 70 mm) cannot pass. Three robots start at x = −0.50 facing +x (the start
+region is x < −0.45, the goal region x > 0.45). A scene is built from constants only,
+so every call returns an equal scene.
+
+What every scenario guarantees, and ``tests/test_scenarios.py`` checks:
+
+* it starts **blocked**: the widest-path score (:class:`UtilityEvaluator`) is < 1;
+* objects do not overlap each other or the walls, and rest: 1 s of physics in
+  :func:`build_scene` moves none by 2 mm or more (meshes lie in a pose they settle in);
+* it is **solvable**: :data:`REFERENCE_PUSHES` holds a push sequence — a single e-puck
+  driving straight at full speed from an approach pose it can reach untouched — that
+  :func:`replay_pushes` plays in PyBullet and that ends with a score ≥ 1.
+
+The ladder (minimal pushes of the reference solution in brackets): ``one-box`` (1),
+``box-offset`` (1), ``two-boxes`` (2, each box blocks alone), ``ball`` (1, an object
+that rolls), ``box-and-mug`` (1, a mesh with a handle), ``three-objects`` (2, a box and
+two soft-toy meshes), ``heavy-box`` (1, next to a 1 kg box no e-puck moves: the trap is
+to push it), ``rubble`` (2, five mixed objects, one heavy). Then the knowledge-transfer
+case: ``lookalike`` is ``two-boxes`` with each box replaced by a different mesh of the
+same footprint and about the same mass, which responds to pushes alike; a planner that
+remembers ``two-boxes`` should solve it faster.
+
+Masses follow the dataset's density (200 kg/m³): one e-puck pushes up to ≈ 0.3 kg
+(traction ≈ 1.47 N against friction 0.5 · m · g); ``heavy-box`` is 1.04 kg.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from onboard.epuck import EPUCK1, EPuckSpec
+from onboard.errors import ConfigError
+from onboard.objects import (
+    NAMED_MESHES,
+    ObjectSpec,
+    box_spec,
+    catalogue,
+    import_obj,
+    pybullet_data_path,
+    sphere_spec,
+)
+from onboard.obstruction.utility import (
+    Arena,
+    UtilityEvaluator,
+    WidestPath,
+    _body_points,
+)
+from onboard.obstruction.world import ObstructionScene, PlacedObject, RobotPose, resting_pose
+
+__all__ = [
+    "CORRIDOR_LENGTH_M",
+    "CORRIDOR_WIDTH_M",
+    "REFERENCE_PUSHES",
+    "SCENARIOS",
+    "Push",
+    "ReplayOutput",
+    "initial_utility",
+    "layout_problems",
+    "replay_pushes",
+    "scenario",
+    "scenario_names",
+]
+
+CORRIDOR_LENGTH_M = 1.2
+CORRIDOR_WIDTH_M = 0.30
+_ARENA_WIDTH_M = 0.40
+_END_ZONE_M = 0.15
+_HALF_W = CORRIDOR_WIDTH_M / 2.0
+
+# Three e-pucks abreast in the start region, 2 cm apart, facing +x.
+_ROBOTS = tuple(RobotPose(-0.50, y, 0.0) for y in (-0.09, 0.0, 0.09))
+
+# The teddy bear stands on no face of its bounding box: dropped upright it settles
+# leaning back by 10°. This is that rest tilt (yaw removed), measured by dropping it
+# in PyBullet and letting it settle for 3 s; placed in it, it stays put.
+_TEDDY_REST_TILT_XYZW = (-0.0849, -0.0186, 0.0, 0.9962)
+# Quarter turn about body x: body +y up (the duck's and the prism's natural up).
+_Y_UP_XYZW = (math.sin(math.pi / 4.0), 0.0, 0.0, math.cos(math.pi / 4.0))
+
+
+# --------------------------------------------------------------------------- objects
+
+
+def _arena() -> Arena:
+    return Arena.corridor(
+        CORRIDOR_LENGTH_M,
+        CORRIDOR_WIDTH_M,
+        arena_width_m=_ARENA_WIDTH_M,
+        end_zone_m=_END_ZONE_M,
+    )
+
+
+def _box(object_id: str, x_m: float, y_m: float, z_m: float) -> ObjectSpec:
+    """A box of edges x × y × z (m), density 200 kg/m³."""
+    return box_spec(object_id, (x_m / 2.0, y_m / 2.0, z_m / 2.0), source="scenario")
+
+
+@cache
+def _named(object_id: str) -> ObjectSpec:
+    """A named mesh of the complex catalogue (its id, scale and mass unchanged)."""
+    n = next(i for i, m in enumerate(NAMED_MESHES) if m.object_id == object_id) + 1
+    return catalogue("complex", n, 0)[n - 1]
+
+
+@cache
+def _scaled_mesh(object_id: str, relative_path: str, size_m: Sequence[float]) -> ObjectSpec:
+    """A pybullet_data mesh scaled per axis so that its bounding box is ``size_m``."""
+    path = os.path.join(pybullet_data_path(), relative_path)
+    unit = import_obj(path, object_id=f"{object_id}-unit")
+    extents = [2.0 * h for h in unit.bbox_half_extents_m]
+    scale = tuple(s / e for s, e in zip(size_m, extents, strict=True))
+    return import_obj(path, scale=scale, object_id=object_id)
+
+
+def _qmul(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float, float]:
+    """Hamilton product a ⊗ b of (x, y, z, w) quaternions: rotate by b, then by a."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )
+
+
+def _rot(q: Sequence[float]) -> np.ndarray:
+    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _place(
+    spec: ObjectSpec,
+    x_m: float,
+    y_m: float,
+    yaw_deg: float = 0.0,
+    tilt_xyzw: Sequence[float] | None = None,
+) -> PlacedObject:
+    """``spec`` standing on the ground with its bounding-box centre over (x, y).
+
+    Without ``tilt_xyzw`` it stands on its bottom bbox face (:func:`resting_pose`);
+    with it, the body is first tilted, then turned by ``yaw_deg`` about the vertical,
+    and lowered until its lowest hull point touches the ground.
+    """
+    yaw = math.radians(yaw_deg)
+    if tilt_xyzw is None:
+        return resting_pose(spec, x_m, y_m, yaw)
+    tilt = np.asarray(tilt_xyzw, dtype=float)
+    tilt = tuple(float(v) for v in tilt / np.linalg.norm(tilt))
+    q = _qmul((0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)), tilt)
+    rot = _rot(q)
+    pts = _body_points(spec) @ rot.T  # hull points relative to the centre of mass
+    centre = (pts.max(axis=0) + pts.min(axis=0)) / 2.0
+    pos = (x_m - float(centre[0]), y_m - float(centre[1]), -float(pts[:, 2].min()))
+    return PlacedObject(spec, pos, q)
+
+
+# --------------------------------------------------------------------------- scenarios
+
+# The light box of the first scenarios: a plank 24 cm long across the corridor, 6 cm
+# deep, 4 cm high; 0.115 kg. Across a 30 cm corridor it leaves 6 cm in all, so it blocks
+# wherever it stands; an e-puck pushing one end turns it out of the way.
+_PLANK = (0.06, 0.24, 0.04)
+
+
+def _scene(name: str, description: str, objects: Sequence[PlacedObject]) -> ObstructionScene:
+    return ObstructionScene(name, _arena(), tuple(objects), _ROBOTS, description)
+
+
+def _one_box() -> ObstructionScene:
+    return _scene(
+        "one-box",
+        "one light box (6 x 24 x 4 cm, 0.12 kg) across the corridor, 3 cm free on each "
+        "side; pushing one end turns it out of the way",
+        [_place(_box("box-plank", *_PLANK), 0.0, 0.0)],
+    )
+
+
+def _box_offset() -> ObstructionScene:
+    return _scene(
+        "box-offset",
+        "the light box of one-box 2 cm nearer the left wall: 1 cm free on the left, 5 cm "
+        "on the right",
+        [_place(_box("box-plank", *_PLANK), 0.0, 0.02)],
+    )
+
+
+def _two_boxes() -> ObstructionScene:
+    return _scene(
+        "two-boxes",
+        "two light boxes one behind the other, each of which alone blocks the corridor "
+        "(gaps 1 and 5 cm, on opposite sides): both must move",
+        [
+            _place(_box("box-plank-1", *_PLANK), -0.15, 0.02),
+            _place(_box("box-plank-2", *_PLANK), 0.15, -0.02),
+        ],
+    )
+
+
+def _ball() -> ObstructionScene:
+    return _scene(
+        "ball",
+        "a light ball (Ø 9 cm, 0.08 kg) beside a light box (6 x 18 x 4 cm, 0.09 kg), 1 cm "
+        "apart; either opens the way, but a pushed ball rolls until something stops it",
+        [
+            _place(_box("box-short", 0.06, 0.18, 0.04), 0.0, -0.05),
+            _place(sphere_spec("ball", 0.045, source="scenario"), 0.0, 0.095),
+        ],
+    )
+
+
+def _box_and_mug() -> ObstructionScene:
+    return _scene(
+        "box-and-mug",
+        "a mug (mesh with a handle, 0.11 kg) and a light box (6 x 18 x 4 cm) side by side "
+        "across the corridor",
+        [
+            _place(_box("box-short", 0.06, 0.18, 0.04), 0.0, 0.05),
+            _place(_named("mesh-mug"), 0.0, -0.097, yaw_deg=90.0),
+        ],
+    )
+
+
+def _three_objects() -> ObstructionScene:
+    return _scene(
+        "three-objects",
+        "a light box that blocks alone and, behind it, a rubber duck and a teddy bear "
+        "(meshes, 0.03 and 0.02 kg) leaving 3, 6 and 6 cm between them and the walls",
+        [
+            _place(_box("box-plank", *_PLANK), -0.15, 0.02),
+            _place(_named("mesh-duck"), 0.12, -0.091, tilt_xyzw=_Y_UP_XYZW),
+            _place(_named("mesh-teddy"), 0.12, 0.0445, tilt_xyzw=_TEDDY_REST_TILT_XYZW),
+        ],
+    )
+
+
+def _heavy_box() -> ObstructionScene:
+    return _scene(
+        "heavy-box",
+        "a heavy box (20 x 20 x 13 cm, 1.04 kg) that one e-puck cannot move, against the "
+        "right wall, and in the 9.5 cm gap beside it a light cube (6 cm, 0.04 kg)",
+        [
+            _place(_box("box-heavy", 0.20, 0.20, 0.13), 0.0, -0.045),
+            _place(_box("box-cube", 0.06, 0.06, 0.06), -0.02, 0.1025),
+        ],
+    )
+
+
+def _rubble() -> ObstructionScene:
+    return _scene(
+        "rubble",
+        "five mixed objects in two rows: a light box and a duck, then a heavy box (1.04 "
+        "kg) against the right wall with a mug in the 9.5 cm gap beside it; a ball behind",
+        [
+            _place(_box("box-short", 0.06, 0.18, 0.04), -0.25, 0.05),
+            _place(_named("mesh-duck"), -0.25, -0.105, tilt_xyzw=_Y_UP_XYZW),
+            _place(_box("box-heavy", 0.20, 0.20, 0.13), 0.06, -0.045),
+            _place(_named("mesh-mug"), 0.06, 0.10, yaw_deg=90.0),
+            _place(sphere_spec("ball", 0.045, source="scenario"), 0.28, 0.09),
+        ],
+    )
+
+
+def _lookalike() -> ObstructionScene:
+    slab = _scaled_mesh("mesh-stone-plank", "stone.obj", (0.24, 0.06, 0.04))
+    beam = _scaled_mesh("mesh-prism-beam", "toys/prism.obj", (0.24, 0.04, 0.06))
+    return _scene(
+        "lookalike",
+        "two-boxes with its boxes replaced by meshes of the same footprint that respond "
+        "alike: a stone slab (frustum, 0.08 kg) and a trapezoidal beam (0.09 kg)",
+        [
+            _place(slab, -0.15, 0.02, yaw_deg=90.0),
+            _place(beam, 0.15, -0.02, yaw_deg=90.0, tilt_xyzw=_Y_UP_XYZW),
+        ],
+    )
+
+
+SCENARIOS: dict[str, Callable[[], ObstructionScene]] = {
+    "one-box": _one_box,
+    "box-offset": _box_offset,
+    "two-boxes": _two_boxes,
+    "ball": _ball,
+    "box-and-mug": _box_and_mug,
+    "three-objects": _three_objects,
+    "heavy-box": _heavy_box,
+    "rubble": _rubble,
+    "lookalike": _lookalike,
+}
+"""Scenario builders by name, easiest first (``lookalike``, the transfer case, last)."""
+
+MIRRORS: dict[str, str] = {"lookalike": "two-boxes"}
+"""Transfer cases: scenario → the scenario whose objects it replaces by lookalikes."""
+
+
+def scenario_names() -> list[str]:
+    """The scenario names, easiest first."""
+    return list(SCENARIOS)
+
+
+def scenario(name: str) -> ObstructionScene:
+    """The scene of scenario ``name``; ConfigError naming the valid ones otherwise."""
+    try:
+        build = SCENARIOS[name]
+    except (KeyError, TypeError):
+        raise ConfigError(
+            f"unknown scenario {name!r}",
+            subject="scenario",
+            hint=f"valid scenarios: {', '.join(SCENARIOS)}",
+        ) from None
+    return build()
+
+
+def initial_utility(
+    scene: ObstructionScene, *, robot: EPuckSpec = EPUCK1, with_path: bool = True
+) -> WidestPath:
+    """The widest-path utility of the scene as it stands (thesis §3.1)."""
+    ev = UtilityEvaluator(scene.arena, robot.width_m)
+    return ev.widest_path(scene.footprints(), with_path=with_path)
+
+
+# --------------------------------------------------------------------------- checks
+
+
+def _separation_m(a: np.ndarray, b: np.ndarray) -> float:
+    """Distance between two convex polygons (m); when they overlap, minus the overlap
+    depth along the best separating axis."""
+    best = -math.inf
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
+        normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-15)
+        pa, pb = a @ normals.T, b @ normals.T
+        gap = np.maximum(pb.min(axis=0) - pa.max(axis=0), pa.min(axis=0) - pb.max(axis=0))
+        best = max(best, float(gap.max()))
+    if best <= 0.0:
+        return best
+    # Disjoint: the distance is attained between a vertex of one and an edge of the other.
+    return min(
+        min(_point_polygon_m(v, b) for v in a),
+        min(_point_polygon_m(v, a) for v in b),
+    )
+
+
+def _point_polygon_m(v: np.ndarray, poly: np.ndarray) -> float:
+    """Distance from point ``v`` to the boundary of ``poly``."""
+    d = np.roll(poly, -1, axis=0) - poly
+    t = np.einsum("ij,ij->i", v - poly, d) / np.maximum((d * d).sum(axis=1), 1e-30)
+    nearest = poly + np.clip(t, 0.0, 1.0)[:, None] * d
+    return float(np.min(np.linalg.norm(nearest - v, axis=1)))
+
+
+def layout_problems(scene: ObstructionScene, *, min_gap_m: float = 0.002) -> list[str]:
+    """What is wrong with the scene's initial layout, as sentences (empty: nothing).
+
+    Object footprints must keep ``min_gap_m`` from each other, from the walls and from
+    the arena bounds; robots (discs of the e-puck's width) likewise from everything.
+    """
+    problems: list[str] = []
+    prints = scene.footprints()
+    names = [o.spec.object_id for o in scene.objects]
+    if len(set(names)) != len(names):
+        problems.append(f"object ids are not unique: {names}")
+    angles = np.linspace(0.0, 2.0 * math.pi, 32, endpoint=False)
+    disc = np.stack([np.cos(angles), np.sin(angles)], axis=1) * EPUCK1.body_radius_m
+    disc /= math.cos(math.pi / 32)  # circumscribe the disc
+    bodies = list(zip(names, prints, strict=True)) + [
+        (f"robot {k}", disc + np.array([r.x_m, r.y_m])) for k, r in enumerate(scene.robots)
+    ]
+    walls = [np.asarray(w) for w in scene.arena.walls]
+    x0, x1, y0, y1 = scene.arena.bounds
+    for i, (na, pa) in enumerate(bodies):
+        for nb, pb in bodies[i + 1 :]:
+            gap = _separation_m(pa, pb)
+            if gap < min_gap_m:
+                problems.append(f"{na} and {nb} are {gap * 1000:.1f} mm apart")
+        for k, w in enumerate(walls):
+            gap = _separation_m(pa, w)
+            if gap < min_gap_m:
+                problems.append(f"{na} is {gap * 1000:.1f} mm from wall {k}")
+        margin = min(pa[:, 0].min() - x0, x1 - pa[:, 0].max(), pa[:, 1].min() - y0)
+        margin = min(margin, y1 - pa[:, 1].max())
+        if margin < min_gap_m:
+            problems.append(f"{na} is {margin * 1000:.1f} mm from the arena bounds")
+    return problems
+
+
+# --------------------------------------------------------------------------- solutions
+
+
+@dataclass(frozen=True)
+class Push:
+    """One push of a reference solution: an e-puck placed at (``x_m``, ``y_m``) facing
+    ``yaw_rad`` drives both wheels at full speed for ``duration_s``, then stops."""
+
+    x_m: float
+    y_m: float
+    duration_s: float
+    yaw_rad: float = 0.0
+
+    def to_dict(self) -> dict[str, float]:
+        return {
+            "x_m": self.x_m,
+            "y_m": self.y_m,
+            "yaw_rad": self.yaw_rad,
+            "duration_s": self.duration_s,
+        }
+
+
+REFERENCE_PUSHES: dict[str, tuple[Push, ...]] = {
+    "one-box": (Push(-0.075, 0.06, 3.0),),
+    "box-offset": (Push(-0.075, -0.04, 3.0),),
+    "two-boxes": (Push(-0.225, -0.04, 1.5), Push(0.075, -0.06, 3.0)),
+    "ball": (Push(-0.08, 0.095, 2.0),),
+    "box-and-mug": (Push(-0.09, -0.097, 2.0),),
+    "three-objects": (Push(-0.225, -0.04, 1.5), Push(0.035, -0.08, 1.5)),
+    "heavy-box": (Push(-0.09, 0.1025, 4.0),),
+    "rubble": (Push(-0.34, -0.105, 2.0), Push(-0.03, 0.10, 3.0)),
+    "lookalike": (Push(-0.225, -0.04, 1.5), Push(0.075, -0.06, 3.0)),
+}
+"""A push sequence per scenario that opens the corridor (``tests/test_scenarios.py``
+replays each). Not the only one, and not necessarily the shortest."""
+
+
+@dataclass(frozen=True)
+class ReplayOutput:
+    """What a push sequence did, push by push."""
+
+    scores: tuple[float, ...]  # utility score before the first push, then after each
+    reachable: tuple[bool, ...]  # per push: approach point reachable from a start pose
+    moved_m: tuple[float, ...]  # per object: horizontal displacement of its centre of mass
+    final: ObstructionScene  # the scene with the objects where they came to rest
+
+
+_SETTLE_S = 0.5
+
+
+def replay_pushes(
+    scene: ObstructionScene,
+    pushes: Sequence[Push],
+    *,
+    robot: EPuckSpec = EPUCK1,
+    settle_s: float = _SETTLE_S,
+) -> ReplayOutput:
+    """Play ``pushes`` on ``scene`` in PyBullet (:func:`build_scene`) with one e-puck.
+
+    Each push creates the robot at its approach pose — after checking that the pose is
+    reachable without touching an object from one of the scene's robot start poses —
+    drives it at ``robot.max_wheel_rad_s`` for ``duration_s``, stops it, lets the world
+    settle for ``settle_s`` and removes the robot. Objects are left where they came to
+    rest, and the utility is measured on their footprints.
+    """
+    import pybullet as p
+
+    from onboard.epuck import build_epuck, drive
+    from onboard.obstruction.world import build_scene
+    from onboard.physics import PhysicsWorld
+
+    ev = UtilityEvaluator(scene.arena, robot.width_m)
+    starts = [(r.x_m, r.y_m) for r in scene.robots] or [
+        ((scene.arena.start[0] + scene.arena.start[1]) / 2, 0.0)
+    ]
+    with PhysicsWorld() as world:
+        c = world.client_id
+        built = build_scene(world, scene, robot=robot, with_robots=False)
+
+        def current() -> ObstructionScene:
+            objs = []
+            for o, body in zip(scene.objects, built.object_ids, strict=True):
+                pos, q = p.getBasePositionAndOrientation(body, physicsClientId=c)
+                objs.append(PlacedObject(o.spec, tuple(pos), tuple(q)))
+            return scene.with_objects(objs)
+
+        now = current()
+        scores = [ev.widest_path(now.footprints(), with_path=False).score]
+        reach = []
+        for push in pushes:
+            prints = now.footprints()
+            reach.append(any(ev.reachable(prints, s, (push.x_m, push.y_m)) for s in starts))
+            bot = build_epuck(c, robot, (push.x_m, push.y_m), push.yaw_rad)
+            drive(bot, robot.max_wheel_rad_s, robot.max_wheel_rad_s)
+            world.step(world.steps_for(push.duration_s))
+            drive(bot, 0.0, 0.0)
+            world.step(world.steps_for(settle_s))
+            p.removeBody(bot.body_id, physicsClientId=c)
+            now = current()
+            scores.append(ev.widest_path(now.footprints(), with_path=False).score)
+    moved = tuple(
+        float(math.hypot(a.position_m[0] - b.position_m[0], a.position_m[1] - b.position_m[1]))
+        for a, b in zip(scene.objects, now.objects, strict=True)
+    )
+    return ReplayOutput(tuple(scores), tuple(reach), moved, now)
+
+
+def describe(scene: ObstructionScene) -> dict[str, Any]:
+    """A JSON-ready summary of a scenario (what ``sim-hw scenarios --json`` prints)."""
+    return {
+        "name": scene.name,
+        "description": scene.description,
+        "objects": [o.spec.object_id for o in scene.objects],
+        "initial_score": initial_utility(scene, with_path=False).score,
+        "heaviest_kg": max(o.spec.mass_kg for o in scene.objects),
+        "reference_pushes": [q.to_dict() for q in REFERENCE_PUSHES.get(scene.name, ())],
+        "mirrors": MIRRORS.get(scene.name),
+        "scene": scene.to_dict(),
+    }
