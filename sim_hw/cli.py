@@ -76,6 +76,36 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from onboard.errors import OutputError
+    from sim_hw.scenarios import describe, draw_scenario, scenario, scenario_names
+
+    scenes = [scenario(n) for n in (args.names or scenario_names())]
+    docs = [describe(s) for s in scenes]
+    if args.png:
+        out = Path(args.png)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            for s in scenes:
+                path = draw_scenario(s, out / f"{s.name}.png")
+                print(f"wrote {path}", file=sys.stderr)
+        except OSError as exc:
+            raise OutputError(str(exc), subject=str(out), hint="choose a writable --png") from exc
+    if args.json:
+        emit_json(docs)
+        return 0
+    width = max(len(d["name"]) for d in docs)
+    print(f"{'name':{width}s}  objects  heaviest kg  score  description")
+    for d in docs:
+        print(
+            f"{d['name']:{width}s}  {len(d['objects']):7d}  {d['heaviest_kg']:11.3f}  "
+            f"{d['initial_score']:5.2f}  {d['description']}"
+        )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sim-hw",
@@ -143,6 +173,20 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--quiet", action="store_true", help="no progress bar")
     ds.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     ds.set_defaults(func=_cmd_dataset)
+
+    sc = cmds.add_parser(
+        "scenarios",
+        help="list the obstruction scenarios (json)",
+        description="The named obstruction scenarios, easiest first: objects, heaviest "
+        "object, initial utility score (widest gap / robot width; every scenario starts "
+        "below 1) and what each is about.",
+    )
+    sc.add_argument("names", nargs="*", metavar="NAME", help="only these scenarios")
+    sc.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    sc.add_argument(
+        "--png", metavar="DIR", default=None, help="draw each scenario to DIR/<name>.png"
+    )
+    sc.set_defaults(func=_cmd_scenarios)
     return parser
 
 

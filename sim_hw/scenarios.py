@@ -61,10 +61,13 @@ from onboard.obstruction.world import ObstructionScene, PlacedObject, RobotPose,
 __all__ = [
     "CORRIDOR_LENGTH_M",
     "CORRIDOR_WIDTH_M",
+    "MIRRORS",
     "REFERENCE_PUSHES",
     "SCENARIOS",
     "Push",
     "ReplayOutput",
+    "describe",
+    "draw_scenario",
     "initial_utility",
     "layout_problems",
     "replay_pushes",
@@ -520,3 +523,46 @@ def describe(scene: ObstructionScene) -> dict[str, Any]:
         "mirrors": MIRRORS.get(scene.name),
         "scene": scene.to_dict(),
     }
+
+
+def draw_scenario(scene: ObstructionScene, path: str | os.PathLike[str]) -> str:
+    """Draw ``scene`` top-down to the PNG ``path``: walls, objects, the robots' start
+    poses, the widest path with its narrowest gap, and the reference pushes (arrows from
+    each approach pose, as long as the robot would drive unhindered). Needs matplotlib."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    from onboard.obstruction.utility import draw
+
+    result = initial_utility(scene)
+    fig, ax = plt.subplots(figsize=(9.0, 3.4))
+    try:
+        draw(ax, scene.arena, scene.footprints(), result, title=f"{scene.name}")
+        r = EPUCK1.body_radius_m
+        for pose in scene.robots:
+            ax.add_patch(Circle((pose.x_m, pose.y_m), r, fc="tab:green", ec="black", lw=0.6))
+        for k, q in enumerate(REFERENCE_PUSHES.get(scene.name, ()), start=1):
+            ax.add_patch(Circle((q.x_m, q.y_m), r, fill=False, ec="tab:purple", ls="--"))
+            reach = min(EPUCK1.max_speed_m_s * q.duration_s, 0.15)
+            ax.annotate(
+                str(k),
+                (q.x_m + reach * math.cos(q.yaw_rad), q.y_m + reach * math.sin(q.yaw_rad)),
+                (q.x_m, q.y_m),
+                arrowprops={"arrowstyle": "->", "color": "tab:purple"},
+                color="tab:purple",
+                ha="center",
+                va="center",
+                fontsize=8,
+            )
+        for o, poly in zip(scene.objects, scene.footprints(), strict=True):
+            c = poly.mean(axis=0)
+            ax.text(c[0], c[1], o.spec.object_id, fontsize=6, ha="center", va="center")
+        fig.tight_layout()
+        out = os.fspath(path)
+        fig.savefig(out, dpi=110)
+    finally:
+        plt.close(fig)
+    return out
