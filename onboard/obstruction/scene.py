@@ -491,7 +491,7 @@ class LoopClosureMatcher:
     """Appearance ranking (a soft bag of RRV words), then geometric verification."""
 
     metric: SceneMetric
-    max_verify: int | None = 8  # None: verify until the bound proves the argmax of q
+    max_verify: int | None = 16  # None: verify until the bound proves the argmax of q
 
     def appearance_bounds(self, query: SceneKey, index: SceneIndex) -> np.ndarray:
         """B(m) ≥ q(query, m) for every memory (module docstring)."""
@@ -536,8 +536,8 @@ class SaccadeRecall:
     """One leaky integrator per memory, fed by fixations on the query's objects."""
 
     metric: SceneMetric
-    tau_fixations: float = 3.0  # leak time constant: λ = exp(−1/τ) per fixation
-    threshold: float = 0.8  # normalised potential at which a memory fires
+    tau_fixations: float = 5.0  # leak time constant: λ = exp(−1/τ) per fixation
+    threshold: float = 0.85  # read-out (predicted q) at which a memory fires
     min_fixations: int = 2  # no firing before this many fixations (1-object query: 1)
     max_fixations: int = 8  # the saccade limit
     saccade_length_m: float = 0.15  # ℓ: how strongly a saccade prefers nearby objects
@@ -584,30 +584,41 @@ class SaccadeRecall:
         order = self.fixation_order(query)
         n_obj, n_mem = len(index.rrvs), len(index)
         lam = math.exp(-1.0 / self.tau_fixations)
-        dice = 2.0 * n / (n + index.sizes)
+        sizes = index.sizes.astype(float)
         potential = np.zeros(n_mem)
         norm = 0.0
-        used = np.zeros(n_obj, dtype=bool)
+        # Each memory object is matched to at most one fixation: the one that gave it the
+        # highest evidence. A later, better fixation takes it over and the earlier
+        # fixation's evidence is withdrawn from the potential (lateral inhibition).
+        claim_ev = np.zeros(n_obj)  # evidence of the fixation holding the object
+        claim_fix = np.full(n_obj, -1, dtype=np.int64)  # which fixation holds it
         matched: list[np.ndarray] = []  # per fixation: memory → matched object (−1: none)
+        evidence: list[np.ndarray] = []  # per fixation: memory → its evidence
         two_sigma_sq = 2.0 * metric.position_sigma_m**2
+        self_index = np.arange(n_obj)
         work, fired, u = 0, False, np.zeros(n_mem)
         for t, i in enumerate(order):
             score = index.similarity_to(query.rrvs[i : i + 1], metric)[0]
             work += n_obj
             if matched:
+                # Relations to earlier fixations: pair (i, i_s) against the memory's pair
+                # (j, j_s). A violated relation costs as much as the earlier match was
+                # trusted (its evidence), so a weak early match cannot veto; taking the
+                # object j_s itself violates that match entirely.
                 rel_sum = np.zeros(n_obj)
                 rel_cnt = np.zeros(n_obj)
-                for s, js in enumerate(matched):
+                for s, (js, ev) in enumerate(zip(matched, evidence, strict=True)):
                     j_of = js[index.owner]  # the object memory m matched at fixation s
                     valid = j_of >= 0
                     want = query.xy_m[i] - query.xy_m[order[s]]
                     have = index.xy_m - index.xy_m[np.maximum(j_of, 0)]
-                    e2 = ((have - want) ** 2).sum(axis=1)
-                    rel_sum += np.where(valid, np.exp(-e2 / two_sigma_sq), 0.0)
+                    g = np.exp(-((have - want) ** 2).sum(axis=1) / two_sigma_sq)
+                    g[j_of == self_index] = 0.0
+                    rel_sum += np.where(valid, 1.0 - ev[index.owner] * (1.0 - g), 0.0)
                     rel_cnt += valid
                     work += int(valid.sum())
                 score = score * np.where(rel_cnt > 0, rel_sum / np.maximum(rel_cnt, 1.0), 1.0)
-            score[used | (score < metric.match_min)] = 0.0
+            score[(score <= claim_ev) | (score < metric.match_min)] = 0.0
             best = np.maximum.reduceat(score, index.starts)
             is_best = (score > 0.0) & (score == best[index.owner])
             hit = np.flatnonzero(is_best)
@@ -616,11 +627,22 @@ class SaccadeRecall:
             owners = hit_owner[first]
             js = np.full(n_mem, -1, dtype=np.int64)
             js[owners] = hit[first]
-            used[js[owners]] = True
+            taken = js[owners]
+            potential = lam * potential + best
+            held = claim_fix[taken] >= 0
+            for m_, j_ in zip(owners[held], taken[held], strict=True):
+                s_ = int(claim_fix[j_])
+                potential[m_] -= lam ** (t - s_) * evidence[s_][m_]
+                evidence[s_][m_] = 0.0
+                matched[s_][m_] = -1
+            claim_ev[taken] = best[owners]
+            claim_fix[taken] = t
             matched.append(js)
-            potential = lam * potential + best * dice
+            evidence.append(best)
             norm = lam * norm + 1.0
-            u = potential / norm
+            # Read out as the Dice q the memory would reach if the rest of the query
+            # matched as well as the fixations so far: W ≈ n·(mean evidence), at most m.
+            u = 2.0 * np.minimum(sizes, n * potential / norm) / (n + sizes)
             if t + 1 >= min(self.min_fixations, n) and u.max() >= self.threshold:
                 fired = True
                 break
