@@ -9,23 +9,34 @@ so every call returns an equal scene.
 What every scenario guarantees, and ``tests/test_scenarios.py`` checks:
 
 * it starts **blocked**: the widest-path score (:class:`UtilityEvaluator`) is < 1;
-* objects do not overlap each other or the walls, and rest: 1 s of physics in
-  :func:`build_scene` moves none by 2 mm or more (meshes lie in a pose they settle in);
-* it is **solvable**: :data:`REFERENCE_PUSHES` holds a push sequence — a single e-puck
-  driving straight at full speed from an approach pose it can reach untouched — that
-  :func:`replay_pushes` plays in PyBullet and that ends with a score ≥ 1.
+* objects and robots keep ≥ 2 mm from each other and from the walls
+  (:func:`layout_problems` on the footprints; the test checks PyBullet's closest points
+  too), and objects rest: 1 s of physics in :func:`build_scene` moves none by 2 mm
+  (meshes lie in a pose they settle in; they sink ≈ 1 mm into the contact margin);
+* it is **solvable**: :data:`REFERENCE_PUSHES` holds a push sequence — one e-puck
+  driving straight at full speed from an approach pose that it can reach without
+  touching anything and that keeps clear of every object — which :func:`replay_pushes`
+  plays in PyBullet and which ends with a score ≥ 1. Each still works with its
+  approach poses moved by ±5 mm and its durations changed by ±0.25 s.
 
-The ladder (minimal pushes of the reference solution in brackets): ``one-box`` (1),
-``box-offset`` (1), ``two-boxes`` (2, each box blocks alone), ``ball`` (1, an object
-that rolls), ``box-and-mug`` (1, a mesh with a handle), ``three-objects`` (2, a box and
-two soft-toy meshes), ``heavy-box`` (1, next to a 1 kg box no e-puck moves: the trap is
-to push it), ``rubble`` (2, five mixed objects, one heavy). Then the knowledge-transfer
-case: ``lookalike`` is ``two-boxes`` with each box replaced by a different mesh of the
-same footprint and about the same mass, which responds to pushes alike; a planner that
-remembers ``two-boxes`` should solve it faster.
+The ladder, by what the planner has to get right (pushes in the reference solution in
+brackets): ``one-box`` (1: turn a box by pushing one end), ``box-offset`` (1),
+``two-boxes`` (2: each box blocks alone), ``ball`` (1: a ball rolls on until something
+stops it), ``box-and-mug`` (1: a mesh with a handle, which jams when pushed off
+centre), ``three-objects`` (2: a box, then one of two soft-toy meshes), ``heavy-box``
+(1: the light object beside a box no e-puck moves — pushing the heavy box is the trap),
+``rubble`` (2: five mixed objects in two rows, one of them heavy, the second push only
+reachable after the first). Then the knowledge-transfer case: ``lookalike`` is
+``two-boxes`` with each box replaced by a different mesh of the same footprint and
+about the same mass (:data:`MIRRORS`); the same pushes move them alike (within 2 cm), so
+a planner that remembers ``two-boxes`` should solve it faster.
 
-Masses follow the dataset's density (200 kg/m³): one e-puck pushes up to ≈ 0.3 kg
-(traction ≈ 1.47 N against friction 0.5 · m · g); ``heavy-box`` is 1.04 kg.
+Masses follow the dataset's density (200 kg/m³). The heavy box (20 × 20 × 13 cm,
+1.04 kg) needs 0.5 · 1.04 kg · 9.81 m/s² = 5.1 N to slide. Measured in PyBullet: an
+e-puck starting 1 cm from its face and driving at full speed for 5 s presses on it
+with 1.39 N (mean contact normal force over the last 4 s; the wheels slip) and moves
+it 0.06 mm; two e-pucks side by side press with 2.96 N and move it 0.16 mm. One e-puck
+therefore moves objects up to ≈ 0.28 kg; every other object here weighs ≤ 0.12 kg.
 """
 
 from __future__ import annotations
@@ -236,7 +247,7 @@ def _box_and_mug() -> ObstructionScene:
         "across the corridor",
         [
             _place(_box("box-short", 0.06, 0.18, 0.04), 0.0, 0.05),
-            _place(_named("mesh-mug"), 0.0, -0.097, yaw_deg=90.0),
+            _place(_named("mesh-mug"), 0.0, -0.097, yaw_deg=-90.0),
         ],
     )
 
@@ -248,8 +259,8 @@ def _three_objects() -> ObstructionScene:
         "(meshes, 0.03 and 0.02 kg) leaving 3, 6 and 6 cm between them and the walls",
         [
             _place(_box("box-plank", *_PLANK), -0.15, 0.02),
-            _place(_named("mesh-duck"), 0.12, -0.091, tilt_xyzw=_Y_UP_XYZW),
-            _place(_named("mesh-teddy"), 0.12, 0.0445, tilt_xyzw=_TEDDY_REST_TILT_XYZW),
+            _place(_named("mesh-duck"), 0.20, -0.091, tilt_xyzw=_Y_UP_XYZW),
+            _place(_named("mesh-teddy"), 0.20, 0.0445, tilt_xyzw=_TEDDY_REST_TILT_XYZW),
         ],
     )
 
@@ -275,7 +286,7 @@ def _rubble() -> ObstructionScene:
             _place(_box("box-short", 0.06, 0.18, 0.04), -0.25, 0.05),
             _place(_named("mesh-duck"), -0.25, -0.105, tilt_xyzw=_Y_UP_XYZW),
             _place(_box("box-heavy", 0.20, 0.20, 0.13), 0.06, -0.045),
-            _place(_named("mesh-mug"), 0.06, 0.10, yaw_deg=90.0),
+            _place(_named("mesh-mug"), 0.06, 0.10, yaw_deg=-90.0),
             _place(sphere_spec("ball", 0.045, source="scenario"), 0.28, 0.09),
         ],
     )
@@ -369,6 +380,13 @@ def _point_polygon_m(v: np.ndarray, poly: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(nearest - v, axis=1)))
 
 
+def _disc(radius_m: float, sides: int = 32) -> np.ndarray:
+    """A regular polygon circumscribing the disc of ``radius_m`` about the origin."""
+    angles = np.linspace(0.0, 2.0 * math.pi, sides, endpoint=False)
+    unit = np.stack([np.cos(angles), np.sin(angles)], axis=1) / math.cos(math.pi / sides)
+    return unit * radius_m
+
+
 def layout_problems(scene: ObstructionScene, *, min_gap_m: float = 0.002) -> list[str]:
     """What is wrong with the scene's initial layout, as sentences (empty: nothing).
 
@@ -380,9 +398,7 @@ def layout_problems(scene: ObstructionScene, *, min_gap_m: float = 0.002) -> lis
     names = [o.spec.object_id for o in scene.objects]
     if len(set(names)) != len(names):
         problems.append(f"object ids are not unique: {names}")
-    angles = np.linspace(0.0, 2.0 * math.pi, 32, endpoint=False)
-    disc = np.stack([np.cos(angles), np.sin(angles)], axis=1) * EPUCK1.body_radius_m
-    disc /= math.cos(math.pi / 32)  # circumscribe the disc
+    disc = _disc(EPUCK1.body_radius_m)
     bodies = list(zip(names, prints, strict=True)) + [
         (f"robot {k}", disc + np.array([r.x_m, r.y_m])) for k, r in enumerate(scene.robots)
     ]
@@ -429,13 +445,13 @@ class Push:
 REFERENCE_PUSHES: dict[str, tuple[Push, ...]] = {
     "one-box": (Push(-0.075, 0.06, 3.0),),
     "box-offset": (Push(-0.075, -0.04, 3.0),),
-    "two-boxes": (Push(-0.225, -0.04, 1.5), Push(0.075, -0.06, 3.0)),
-    "ball": (Push(-0.08, 0.095, 2.0),),
-    "box-and-mug": (Push(-0.09, -0.097, 2.0),),
-    "three-objects": (Push(-0.225, -0.04, 1.5), Push(0.035, -0.08, 1.5)),
-    "heavy-box": (Push(-0.09, 0.1025, 4.0),),
-    "rubble": (Push(-0.34, -0.105, 2.0), Push(-0.03, 0.10, 3.0)),
-    "lookalike": (Push(-0.225, -0.04, 1.5), Push(0.075, -0.06, 3.0)),
+    "two-boxes": (Push(-0.225, -0.08, 2.0), Push(0.075, -0.08, 3.0)),
+    "ball": (Push(-0.095, 0.095, 2.0),),
+    "box-and-mug": (Push(-0.105, -0.097, 2.0),),
+    "three-objects": (Push(-0.225, -0.08, 2.0), Push(0.11, -0.091, 2.0)),
+    "heavy-box": (Push(-0.095, 0.1025, 4.0),),
+    "rubble": (Push(-0.34, -0.105, 2.0), Push(-0.045, 0.10, 3.0)),
+    "lookalike": (Push(-0.225, -0.08, 2.0), Push(0.075, -0.08, 3.0)),
 }
 """A push sequence per scenario that opens the corridor (``tests/test_scenarios.py``
 replays each). Not the only one, and not necessarily the shortest."""
@@ -447,6 +463,7 @@ class ReplayOutput:
 
     scores: tuple[float, ...]  # utility score before the first push, then after each
     reachable: tuple[bool, ...]  # per push: approach point reachable from a start pose
+    clearance_m: tuple[float, ...]  # per push: gap between the robot placed and any object
     moved_m: tuple[float, ...]  # per object: horizontal displacement of its centre of mass
     final: ObstructionScene  # the scene with the objects where they came to rest
 
@@ -463,11 +480,13 @@ def replay_pushes(
 ) -> ReplayOutput:
     """Play ``pushes`` on ``scene`` in PyBullet (:func:`build_scene`) with one e-puck.
 
-    Each push creates the robot at its approach pose — after checking that the pose is
-    reachable without touching an object from one of the scene's robot start poses —
-    drives it at ``robot.max_wheel_rad_s`` for ``duration_s``, stops it, lets the world
-    settle for ``settle_s`` and removes the robot. Objects are left where they came to
-    rest, and the utility is measured on their footprints.
+    Each push first checks that its approach point is reachable without touching an
+    object from one of the scene's robot start poses, and measures the clearance between
+    the robot placed there and the objects (a robot created inside an object would be
+    thrown out of it rather than push it). Then it creates the robot, drives it at
+    ``robot.max_wheel_rad_s`` for ``duration_s``, stops it, lets the world settle for
+    ``settle_s`` and removes the robot. Objects stay where they came to rest; the
+    utility is measured on their footprints.
     """
     import pybullet as p
 
@@ -492,10 +511,12 @@ def replay_pushes(
 
         now = current()
         scores = [ev.widest_path(now.footprints(), with_path=False).score]
-        reach = []
+        reach, clear = [], []
         for push in pushes:
             prints = now.footprints()
             reach.append(any(ev.reachable(prints, s, (push.x_m, push.y_m)) for s in starts))
+            disc = _disc(robot.body_radius_m) + np.array([push.x_m, push.y_m])
+            clear.append(min((_separation_m(disc, f) for f in prints), default=math.inf))
             bot = build_epuck(c, robot, (push.x_m, push.y_m), push.yaw_rad)
             drive(bot, robot.max_wheel_rad_s, robot.max_wheel_rad_s)
             world.step(world.steps_for(push.duration_s))
@@ -508,7 +529,7 @@ def replay_pushes(
         float(math.hypot(a.position_m[0] - b.position_m[0], a.position_m[1] - b.position_m[1]))
         for a, b in zip(scene.objects, now.objects, strict=True)
     )
-    return ReplayOutput(tuple(scores), tuple(reach), moved, now)
+    return ReplayOutput(tuple(scores), tuple(reach), tuple(clear), moved, now)
 
 
 def describe(scene: ObstructionScene) -> dict[str, Any]:

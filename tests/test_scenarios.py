@@ -7,6 +7,7 @@ import json
 import math
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -173,12 +174,37 @@ def test_reference_pushes_open_the_corridor(name):
     scene = scenario(name)
     out = replay_pushes(scene, REFERENCE_PUSHES[name])
     assert all(out.reachable), out.reachable
+    assert min(out.clearance_m) >= 0.002, out.clearance_m
     assert out.scores[0] < 1.0
     assert out.scores[-1] >= 1.0, out.scores
     assert _score(out.final) == pytest.approx(out.scores[-1])
     for o, moved in zip(scene.objects, out.moved_m, strict=True):
         if o.spec.mass_kg >= 1.0:  # nothing one e-puck can push
             assert moved < 0.01, (o.spec.object_id, moved)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_reference_pushes_still_open_the_corridor_when_perturbed(name):
+    """Not a knife-edge: approach poses 5 mm off and durations 0.25 s off still work."""
+    scene = scenario(name)
+    for sign in (-1.0, 1.0):
+        pushes = tuple(
+            replace(
+                q,
+                x_m=q.x_m + sign * 0.005,
+                y_m=q.y_m + sign * 0.005,
+                duration_s=q.duration_s - sign * 0.25,
+            )
+            for q in REFERENCE_PUSHES[name]
+        )
+        out = replay_pushes(scene, pushes)
+        assert all(out.reachable) and out.scores[-1] >= 1.0, (sign, out.scores)
+
+
+@pytest.mark.parametrize("name", [n for n in NAMES if len(REFERENCE_PUSHES[n]) > 1])
+def test_later_reference_pushes_need_the_earlier_ones(name):
+    out = replay_pushes(scenario(name), REFERENCE_PUSHES[name][1:2])
+    assert out.reachable == (False,)
 
 
 def test_replay_reports_an_unreachable_approach_pose():
