@@ -61,7 +61,7 @@ from onboard.objects import (
     pybullet_data_path,
     sphere_spec,
 )
-from onboard.obstruction.utility import (
+from onboard.obstruction.utility import (  # _body_points: the hull the footprints use
     Arena,
     UtilityEvaluator,
     WidestPath,
@@ -90,7 +90,6 @@ CORRIDOR_LENGTH_M = 1.2
 CORRIDOR_WIDTH_M = 0.30
 _ARENA_WIDTH_M = 0.40
 _END_ZONE_M = 0.15
-_HALF_W = CORRIDOR_WIDTH_M / 2.0
 
 # Three e-pucks abreast in the start region, 2 cm apart, facing +x.
 _ROBOTS = tuple(RobotPose(-0.50, y, 0.0) for y in (-0.09, 0.0, 0.09))
@@ -392,6 +391,8 @@ def layout_problems(scene: ObstructionScene, *, min_gap_m: float = 0.002) -> lis
 
     Object footprints must keep ``min_gap_m`` from each other, from the walls and from
     the arena bounds; robots (discs of the e-puck's width) likewise from everything.
+    Distances are between convex polygons: footprints are convex, and so must the walls
+    be for this check (the corridor's are rectangles).
     """
     problems: list[str] = []
     prints = scene.footprints()
