@@ -24,8 +24,12 @@ times :func:`match_scenes` against every memory for a few queries, the cost the
 appearance stage avoids.
 
 Retention: the memories are added one by one with ``add_solved`` at the default
-threshold (how many distinct random scenes it keeps), then each query kind is offered
-to a copy of that memory (how many it rejects), with a sweep of thresholds.
+threshold (how many distinct random scenes it keeps). Then each query kind is offered
+to that memory: ``rejected_alone`` counts the queries whose best q reaches the
+threshold (each judged against the memories alone, with a sweep of thresholds), and
+``rejected_in_sequence`` what ``add_solved`` rejects when the kind's queries arrive one
+after another on a copy (retained queries join the memory, so later variants of the
+same source may be rejected as duplicates of them).
 """
 
 from __future__ import annotations
@@ -257,9 +261,10 @@ def run(args: argparse.Namespace) -> int:
         retained = sum(trial.add_solved(query, {}) for query, _ in rows)
         retention["kinds"][kind] = {
             "offered": len(rows),
-            "rejected": len(rows) - retained,
+            "rejected_alone": sum(q >= DEFAULT_RETENTION_Q for q in best),
+            "rejected_in_sequence": len(rows) - retained,
             "best_q_median": _median(best),
-            "rejected_fraction_by_threshold": {
+            "rejected_alone_fraction_by_threshold": {
                 str(t): round(sum(q >= t for q in best) / len(best), 4) for t in SWEEP
             },
         }
@@ -300,7 +305,7 @@ def _print_table(doc: dict[str, Any]) -> None:
     print(
         f"retention at q < {r['threshold']}: kept {r['distinct_kept']}/{r['distinct_offered']} "
         "distinct memories; rejected: "
-        + ", ".join(f"{k} {v['rejected']}/{v['offered']}" for k, v in r["kinds"].items())
+        + ", ".join(f"{k} {v['rejected_alone']}/{v['offered']}" for k, v in r["kinds"].items())
     )
 
 

@@ -12,12 +12,18 @@ the agent's memory" — the thesis leaves how open.
 * :class:`ExperienceMemory` — the held memories. :meth:`ExperienceMemory.add_solved`
   retains a scene only when its best q against every held memory is below a
   threshold (beyond the thesis: the retention rule). The default,
-  :data:`DEFAULT_RETENTION_Q` = 0.8, is measured with ``onboard bench scenes``: jittered
-  copies of held scenes score q ≈ 0.93–0.97 and are rejected, unrelated scenes score
-  ≲ 0.4 and are kept, and so are look-alike scenes (q ≈ 0.5: new objects, the
-  knowledge-transfer case, worth their own statistics). A scene that differs from a
-  held one by one object scores 1 − 1/(2n + 1) (0.8 for n = 2 up to 0.92 for n = 6)
-  and is rejected for n ≥ 3: its memory would be recalled for it anyway at that q.
+  :data:`DEFAULT_RETENTION_Q` = 0.8, is measured with ``onboard bench scenes`` (200
+  random memories, 100 queries per kind, seed 0): all 200 distinct random scenes are
+  kept; jittered, permuted copies of held scenes (best q median 0.97) are all rejected;
+  unrelated scenes (best q median 0.40 against 200 memories) are kept 99 %, and scenes
+  whose every object is replaced by a look-alike (median 0.61: new objects, the
+  knowledge-transfer case, worth their own statistics) 90 %. A scene that differs
+  from a held one by one object scores 1 − 1/(2n + 1) before jitter (0.8 for n = 2 up
+  to 0.92 for n = 6); 82 % of those with an extra object and 55 % of those with one
+  removed are rejected, as are 82 % with one object swapped for a look-alike: the held
+  memory is recalled for them at that q anyway. At 0.9 the extra/removed variants
+  would be kept (2 % / 0 % rejected), single look-alike swaps still 58 % rejected (the
+  benchmark prints the sweep).
   Saved as JSON with a format version; a bad file is an :class:`ExperienceFileError`
   naming it.
 * :class:`ObstructionExperience` — the planner's

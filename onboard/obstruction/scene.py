@@ -70,7 +70,9 @@ vice versa, giving B(m) = (Σ_i max_j a + Σ_j max_i a) / (n + m), pairs below
 an upper bound of q(s, m) (geometry only lowers c, and an injective π cannot beat each
 object's best word). Candidates are verified by :func:`match_scenes` in decreasing B
 until B cannot beat the best verified q (then the answer is exactly the argmax of q)
-or ``max_verify`` (8) candidates have been verified.
+or ``max_verify`` (16) candidates have been verified. The bound ranks well when the
+query shares objects with its memory and poorly when every object is only a look-alike
+(all words approximate): there the cap costs accuracy (the benchmark shows how much).
 
 :class:`SaccadeRecall` — every memory is a leaky integrator. The query's objects are
 fixated in order of information: first the one with the highest
@@ -79,16 +81,27 @@ shipped model Spearman ρ = −0.96 against an object's similarity mass over the
 objects: far from the mean means rare) and saliency = 1 − max similarity to the other
 objects of the scene (duplicates are ambiguous); each next fixation is the unvisited
 object maximising log(information) − d²/2ℓ², ℓ = 15 cm (a saccade prefers nearby
-informative objects). A fixation on query object i feeds each memory the evidence
-e = max_j a(i, j) · mean_s g(j, s) over its not-yet-matched objects j, g the position
-agreement (σ = 5 cm) of the pair (i, i_s) with the memory's pair (j, j_s) for every
-earlier fixation s matched there; the input is I = e · 2n/(n + m) (the Dice
-normalisation, so that a memory with extra objects gets less). Potentials leak:
-V ← λV + I, λ = exp(−1/τ), τ = 3 fixations; the normalised potential U = V / Σ λ^k
-(the potential a perfect match would have) fires when U ≥ 0.8 after at least 2
-fixations (1 for a one-object query); at the saccade limit (8 fixations or all
-objects) the highest U wins. The winner is then scored with :func:`match_scenes`, so
-both methods report the same q(s, m) for the same memory.
+informative objects). A fixation on query object i gives each memory the evidence
+
+    e = max_j a(i, j) · mean_s [1 − e_s · (1 − g(i, i_s; j, j_s))]
+
+over the memory's objects j, where s runs over the earlier fixations matched in that
+memory (to j_s, with evidence e_s) and g is the position agreement (σ = 5 cm) of the
+query pair (i, i_s) with the memory pair (j, j_s); j = j_s counts as g = 0. A violated
+relation thus costs as much as the earlier match was trusted, so a weak early match
+(an uninvolved object fixated first) cannot veto the right one. Each memory object is
+held by at most one fixation: a later fixation with higher evidence takes it over and
+the earlier fixation's evidence is withdrawn from the potential (lateral inhibition).
+Potentials leak: V ← λV + e, λ = exp(−1/τ), τ = 5 fixations. The read-out is the q the
+memory would reach if the rest of the query matched like the fixations so far,
+P = 2·min(m, n·V/Σλ^k)/(n + m) (Dice again: a memory with extra objects, or too few,
+reads lower). A memory fires when P ≥ 0.85 after at least 2 fixations (1 for a
+one-object query); at the saccade limit (8 fixations or all objects) the highest P
+wins. The winner is then scored with :func:`match_scenes`, so both methods report the
+same q(s, m) for the same memory. τ and the threshold were chosen on the benchmark's
+seed-0 memories with other queries: a shorter τ forgets early evidence and loses
+look-alike scenes; a threshold of 0.8 fired on a wrong memory for 3 % of the
+extra-object queries, 0.85 for 1 %.
 
 ``work_done`` counts elementary comparisons: one per RRV similarity evaluated and one
 per relative-position check.
