@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
 
@@ -93,6 +94,17 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
                 print(f"wrote {path}", file=sys.stderr)
         except OSError as exc:
             raise OutputError(str(exc), subject=str(out), hint="choose a writable --png") from exc
+    if args.export:
+        out = Path(args.export)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            for d in docs:
+                (out / f"{d['name']}.json").write_text(json.dumps(d, indent=1) + "\n")
+        except OSError as exc:
+            raise OutputError(
+                str(exc), subject=str(out), hint="choose a writable --export"
+            ) from exc
+        print(f"wrote {len(docs)} scenarios to {out}", file=sys.stderr)
     if args.json:
         emit_json(docs)
         return 0
@@ -103,6 +115,46 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
             f"{d['name']:{width}s}  {len(d['objects']):7d}  {d['heaviest_kg']:11.3f}  "
             f"{d['initial_score']:5.2f}  {d['description']}"
         )
+    return 0
+
+
+def _cmd_execute(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from onboard.errors import ConfigError
+    from onboard.obstruction.plan import load_scene, replay_plan
+    from sim_hw.execute import execute_plan
+    from sim_hw.scenarios import scenario, scenario_names
+
+    if args.scenario in scenario_names():
+        scene = scenario(args.scenario)
+    else:
+        scene = load_scene(args.scenario, Path("models") / "scenarios")
+    try:
+        plan = json.loads(Path(args.plan).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"cannot read the plan ({exc})", subject=args.plan) from None
+    if plan.get("scenario") not in (None, scene.name):
+        raise ConfigError(
+            f"the plan is for scenario {plan.get('scenario')!r}, not {scene.name!r}",
+            subject=args.plan,
+        )
+    report = execute_plan(
+        scene, replay_plan(scene, plan), predicted_utility=plan.get("predicted_utility")
+    )
+    if args.json:
+        emit_json(report.to_dict())
+    else:
+        pred = report.predicted_utility
+        print(
+            f"{scene.name}: utility {report.initial_utility:.2f} → {report.achieved_utility:.2f}"
+            + (f" (imagined {pred:.2f})" if pred is not None else "")
+            + (", passable" if report.passable else ", still blocked")
+        )
+        for p in report.pushes:
+            print(
+                f"  {p['action']}: " + ", ".join(f"{k} {v}" for k, v in p.items() if k != "action")
+            )
     return 0
 
 
@@ -186,7 +238,27 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument(
         "--png", metavar="DIR", default=None, help="draw each scenario to DIR/<name>.png"
     )
+    sc.add_argument(
+        "--export",
+        default=None,
+        metavar="DIR",
+        help="write each scenario as DIR/NAME.json (what onboard plan reads)",
+    )
     sc.set_defaults(func=_cmd_scenarios)
+
+    ex = cmds.add_parser(
+        "execute",
+        help="execute a plan in the emulated world and report the outcome (json)",
+        description="Build the scenario in a fresh emulated world, drive the e-puck "
+        "through its hardware interface to each push's approach pose and push; report "
+        "the widest-path utility achieved beside the plan's predicted one.",
+        epilog="example: onboard plan --scenario one-box --out plan.json && "
+        "sim-hw execute --scenario one-box --plan plan.json --json",
+    )
+    ex.add_argument("--scenario", required=True, help="scenario name or scene JSON file")
+    ex.add_argument("--plan", required=True, metavar="PLAN.json", help="from onboard plan --out")
+    ex.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    ex.set_defaults(func=_cmd_execute)
     return parser
 
 

@@ -136,3 +136,47 @@ def test_a_plan_that_does_not_fit_the_scene_is_rejected(scene):
             scene,
             {"actions": [{"object_index": 7, "direction": 0, "offset": 0.0, "duration_s": 1.0}]},
         )
+
+
+def test_execute_cli_reports_the_outcome_of_a_plan_for_a_suite_scenario(tmp_path):
+    plan = tmp_path / "plan.json"
+    plan.write_text(
+        json.dumps(
+            {
+                "scenario": "one-box",
+                "predicted_utility": 1.5,
+                "actions": [{"object_index": 0, "direction": 0, "offset": -0.3, "duration_s": 2.0}],
+            }
+        )
+    )
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sim_hw",
+            "execute",
+            "--scenario",
+            "one-box",
+            "--plan",
+            str(plan),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["scenario"] == "one-box" and doc["predicted_utility"] == 1.5
+    assert doc["achieved_utility"] > doc["initial_utility"]
+
+
+def test_the_exported_scenarios_in_models_are_the_suite(tmp_path):
+    from pathlib import Path
+
+    from sim_hw.scenarios import scenario, scenario_names
+
+    shipped = Path(__file__).resolve().parents[1] / "models" / "scenarios"
+    assert sorted(p.stem for p in shipped.glob("*.json")) == sorted(scenario_names())
+    for name in scenario_names():
+        assert load_scene(name, shipped).to_dict() == scenario(name).to_dict()

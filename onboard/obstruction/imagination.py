@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckSpec, drive
+from onboard.obstruction.scene import action_name
 from onboard.obstruction.utility import UtilityEvaluator, WidestPath
 from onboard.obstruction.world import ObstructionScene, PlacedObject, RobotPose, build_scene
 from onboard.physics import PhysicsConfig, PhysicsWorld
@@ -61,7 +62,7 @@ class PushAction:
 
     @property
     def name(self) -> str:
-        return f"o{self.object_index}:d{self.direction}:x{self.offset:+.1f}:t{self.duration_s:g}"
+        return action_name(self.object_index, self.direction, self.offset, self.duration_s)
 
 
 @dataclass(frozen=True)
