@@ -104,11 +104,21 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from onboard.obstruction.plan import draw_plan, load_scene, plan_scene
 
     scene = load_scene(args.scenario, args.scenarios)
-    experience = None
-    if args.memory:
-        from onboard.obstruction.experience import load_provider
+    experience = memory = rrvs = None
+    if args.memory or args.remember:
+        from onboard.obstruction.ebtts import SceneRRVs, empty_memory, provider
+        from onboard.obstruction.experience import ExperienceMemory
+        from onboard.recall.model import load_model
 
-        experience = load_provider(args.memory, scene)
+        rrvs = SceneRRVs(load_model(args.models))
+        path = args.memory or args.remember
+        memory = (
+            ExperienceMemory.load(path)
+            if Path(path).exists() or args.memory
+            else empty_memory(rrvs.model)
+        )
+        experience = provider(memory, scene, rrvs)
+    tree: dict | None = {} if args.remember else None
     doc, before, after = plan_scene(
         scene,
         algo=args.algo,
@@ -116,7 +126,14 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         iterations=args.iterations,
         seed=args.seed,
         experience=experience,
+        tree=tree,
     )
+    if args.remember and doc["reaches_goal"]:
+        from onboard.obstruction.ebtts import root_action_stats, scene_key
+
+        kept = memory.add_solved(scene_key(scene, rrvs), root_action_stats(tree))
+        memory.save(args.remember)
+        doc["remembered"] = kept
     if args.out:
         Path(args.out).write_text(json.dumps(doc, indent=1) + "\n")
     if args.png:
@@ -165,7 +182,18 @@ def _add_plan(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--budget-s", type=float, default=5.0, help="wall-clock budget")
     p.add_argument("--iterations", type=int, default=None, help="iteration budget")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--memory", default=None, metavar="FILE", help="experience memory (ebtts)")
+    p.add_argument(
+        "--memory", default=None, metavar="FILE", help="experience memory to recall from (ebtts)"
+    )
+    p.add_argument(
+        "--remember",
+        default=None,
+        metavar="FILE",
+        help="add the solved scene to this experience memory (created if absent)",
+    )
+    p.add_argument(
+        "--models", default="models", metavar="DIR", help="recall model folder (default models)"
+    )
     p.add_argument("--out", default=None, metavar="PLAN.json", help="write the plan here")
     p.add_argument("--png", default=None, metavar="FILE", help="draw before/after")
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -180,3 +181,31 @@ def test_the_exported_scenarios_in_models_are_the_suite(tmp_path):
     assert sorted(p.stem for p in shipped.glob("*.json")) == sorted(scenario_names())
     for name in scenario_names():
         assert load_scene(name, shipped).to_dict() == scenario(name).to_dict()
+
+
+def test_a_solved_scene_is_remembered_and_recalled_for_a_similar_one(tmp_path):
+    from onboard.obstruction.ebtts import SceneRRVs, empty_memory, provider, root_action_stats
+    from onboard.obstruction.ebtts import scene_key as key_of
+    from onboard.recall.model import load_model
+    from sim_hw.scenarios import scenario
+
+    rrvs = SceneRRVs(load_model(Path(__file__).resolve().parents[1] / "models"))
+    memory = empty_memory(rrvs.model)
+    one = scenario("one-box")
+    tree: dict = {}
+    doc, _, _ = plan_scene(one, algo="tts", budget_s=None, iterations=15, seed=0, tree=tree)
+    assert doc["reaches_goal"]
+    stats = root_action_stats(tree)
+    assert stats and all(v >= 1 and 0.0 <= r <= 1.0 for v, r in stats.values())
+    assert memory.add_solved(key_of(one, rrvs), stats)
+    assert not memory.add_solved(key_of(one, rrvs), stats)  # a duplicate is not retained
+    path = memory.save(tmp_path / "mem.json")
+    offset = scenario("box-offset")
+    exp = provider(type(memory).load(path), offset, rrvs)
+    with Imagination(offset) as im:
+        s0 = im.initial_state()
+        recall = exp.recall(s0, "root")
+    assert recall is not None and recall.quality > 0.5
+    assert set(recall.scores) <= {
+        a.name for a in ObstructionDomain(Imagination(offset)).actions(s0)
+    }

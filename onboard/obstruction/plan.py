@@ -64,8 +64,10 @@ def plan_scene(
     seed: int = 0,
     experience: Any = None,
     budget_m: float = 3.0,
+    tree: dict[str, Any] | None = None,
 ) -> tuple[dict[str, Any], ImaginedState, ImaginedState]:
-    """Search; returns the plan document and the initial and predicted final states."""
+    """Search; returns the plan document and the initial and predicted final states.
+    With ``tree`` (a dict), the search tree's JSON export is put into it."""
     from onboard.planning import Budget, SearchConfig, search
 
     if algo not in ("uct", "tts", "ebtts"):
@@ -87,7 +89,10 @@ def plan_scene(
             Budget(iterations=iterations, time_s=budget_s),
             config,
             experience=experience if algo == "ebtts" else None,
+            include_tree=tree is not None,
         )
+        if tree is not None and out.tree is not None:
+            tree.update(out.tree)
         state = s0
         for a in out.plan.actions:
             state = im.push(state, a).state
