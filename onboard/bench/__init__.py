@@ -5,4 +5,4 @@ in one run (ours against a baseline) and medians over repetitions.
 """
 
 # Each entry: module under onboard.bench that provides register(subparsers).
-BENCHMARKS: tuple[str, ...] = ("imagination", "puzzle", "recall", "scenes")
+BENCHMARKS: tuple[str, ...] = ("imagination", "puzzle", "recall", "scenes", "obstruction")

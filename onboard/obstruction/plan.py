@@ -65,6 +65,7 @@ def plan_scene(
     experience: Any = None,
     budget_m: float = 3.0,
     tree: dict[str, Any] | None = None,
+    stop_on_goal: bool = False,
 ) -> tuple[dict[str, Any], ImaginedState, ImaginedState]:
     """Search; returns the plan document and the initial and predicted final states.
     With ``tree`` (a dict), the search tree's JSON export is put into it."""
@@ -78,7 +79,9 @@ def plan_scene(
         )
     if budget_s is None and iterations is None:
         raise ConfigError("no budget", subject="budget", hint="give --budget-s or --iterations")
-    config = SearchConfig(transpositions=algo != "uct", horizon=0, seed=seed)
+    config = SearchConfig(
+        transpositions=algo != "uct", horizon=0, seed=seed, stop_on_goal=stop_on_goal
+    )
     t0 = time.perf_counter()
     with Imagination(scene) as im:
         domain = ObstructionDomain(im, budget_m=budget_m)
@@ -93,11 +96,11 @@ def plan_scene(
         )
         if tree is not None and out.tree is not None:
             tree.update(out.tree)
+        search_pushes = im.pushes
         state = s0
         for a in out.plan.actions:
             state = im.push(state, a).state
         final_u = im.utility(state).score
-        pushes = im.pushes
     doc = {
         "format_version": PLAN_FORMAT_VERSION,
         "scenario": scene.name,
@@ -120,7 +123,7 @@ def plan_scene(
             }
             for a in out.plan.actions
         ],
-        "imagined_pushes": pushes,
+        "imagined_pushes": search_pushes,
         "wall_s": round(time.perf_counter() - t0, 3),
         "stats": out.stats.to_json(),
         "predicted_final_state": _state_doc(state),

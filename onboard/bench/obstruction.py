@@ -1,0 +1,225 @@
+"""``onboard bench obstruction``: UCT, TTS and EBTTS on the scenario suite.
+
+Per scenario, budget (``--budgets``, default 2, 5, 10 s) and algorithm, over ``--seeds``
+seeds: the success rate (a plan reaching utility ≥ 1 in the imagination within the
+budget), the imagined pushes to the first solution (the search stops at its first goal,
+so the imagination's push counter is that number), and the utility the plan achieves
+when executed in the emulated world (``sim-hw execute`` in a subprocess: onboard never
+imports sim_hw; without sim-hw installed this column is empty).
+
+EBTTS's memory for a scenario is built from the *other* scenarios only: each is solved
+once by TTS (``--memory-budget-s``) and retained with its root action statistics
+(leave-one-out), so a scenario never recalls itself; ``lookalike`` recalls
+``two-boxes`` — the same layout with objects that respond alike, the knowledge transfer
+the thesis claims.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+__all__ = ["register", "run"]
+
+
+def _median(xs: list[float]) -> float | None:
+    return statistics.median(xs) if xs else None
+
+
+def _execute(scene_file: Path, plan: dict[str, Any], tmp: Path) -> float | None:
+    # The console script next to this interpreter (a virtual environment), else on PATH.
+    local = Path(sys.executable).with_name("sim-hw")
+    exe = str(local) if local.exists() else shutil.which("sim-hw")
+    if exe is None:
+        return None
+    pfile = tmp / "plan.json"
+    pfile.write_text(json.dumps(plan))
+    r = subprocess.run(
+        [exe, "execute", "--scenario", str(scene_file), "--plan", str(pfile), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    if r.returncode != 0:
+        return None
+    return float(json.loads(r.stdout)["achieved_utility"])
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from onboard.cli import emit_json
+    from onboard.errors import ConfigError
+    from onboard.obstruction.ebtts import (
+        SceneRRVs,
+        empty_memory,
+        provider,
+        root_action_stats,
+        scene_key,
+    )
+    from onboard.obstruction.plan import load_scene, plan_scene
+    from onboard.recall.model import load_model
+
+    sdir = Path(args.scenarios)
+    names = args.names.split(",") if args.names else sorted(p.stem for p in sdir.glob("*.json"))
+    if not names:
+        raise ConfigError("no scenarios", subject=str(sdir), hint="sim-hw scenarios --export DIR")
+    budgets = [float(b) for b in args.budgets.split(",")]
+    algos = args.algos.split(",")
+    scenes = {n: load_scene(n, sdir) for n in names}
+    rrvs = SceneRRVs(load_model(args.models))
+    # Solve every scenario once with TTS to learn from (leave-one-out memories).
+    learnt: dict[str, tuple[Any, dict]] = {}
+    if "ebtts" in algos:
+        for n in tqdm(names, desc="memories", file=sys.stderr):
+            tree: dict = {}
+            doc, _, _ = plan_scene(
+                scenes[n],
+                algo="tts",
+                budget_s=args.memory_budget_s,
+                seed=10_000,
+                tree=tree,
+                stop_on_goal=False,
+            )
+            if doc["reaches_goal"]:
+                learnt[n] = (scene_key(scenes[n], rrvs), root_action_stats(tree))
+    rows = []
+    total = len(names) * len(budgets) * len(algos) * args.seeds
+    bar = tqdm(total=total, desc="plans", file=sys.stderr)
+    with tempfile.TemporaryDirectory() as tmpdir:
+        tmp = Path(tmpdir)
+        for n in names:
+            scene = scenes[n]
+            scene_file = tmp / f"{n}.json"
+            scene_file.write_text(json.dumps(scene.to_dict()))
+            memory = empty_memory(rrvs.model)
+            recalled_from = []
+            for other, (key, stats) in learnt.items():
+                if other != n and memory.add_solved(key, stats, memory_id=other):
+                    recalled_from.append(other)
+            exp = provider(memory, scene, rrvs) if "ebtts" in algos else None
+            for budget in budgets:
+                for algo in algos:
+                    solved, pushes, executed = 0, [], []
+                    for seed in range(args.seeds):
+                        doc, _, _ = plan_scene(
+                            scene,
+                            algo=algo,
+                            budget_s=budget,
+                            seed=seed,
+                            experience=exp,
+                            stop_on_goal=True,
+                        )
+                        bar.update(1)
+                        if not doc["reaches_goal"]:
+                            continue
+                        solved += 1
+                        pushes.append(doc["imagined_pushes"])
+                        if args.execute:
+                            u = _execute(scene_file, doc, tmp)
+                            if u is not None:
+                                executed.append(u)
+                    rows.append(
+                        {
+                            "scenario": n,
+                            "budget_s": budget,
+                            "algo": algo,
+                            "seeds": args.seeds,
+                            "solved": solved,
+                            "median_pushes_to_first_solution": _median(pushes),
+                            "pushes": pushes,
+                            "executed_utility": executed,
+                            "executed_passable": sum(u >= 1.0 for u in executed),
+                            "memories": recalled_from if algo == "ebtts" else [],
+                        }
+                    )
+    bar.close()
+    doc = {"benchmark": "obstruction", "rows": rows, "summary": _summary(rows)}
+    if args.json:
+        emit_json(doc)
+    else:
+        print(
+            f"{'scenario':14s} {'budget':>6s} {'algo':>6s} {'solved':>7s} {'pushes→1st':>10s} "
+            f"{'exec ≥1':>8s}"
+        )
+        for r in rows:
+            m = r["median_pushes_to_first_solution"]
+            print(
+                f"{r['scenario']:14s} {r['budget_s']:6g} {r['algo']:>6s} "
+                f"{r['solved']:>3d}/{r['seeds']:<3d} {'-' if m is None else f'{m:.0f}':>10s} "
+                f"{r['executed_passable']:>3d}/{len(r['executed_utility']):<3d}"
+            )
+        for k, v in doc["summary"].items():
+            print(f"{k}: {v}")
+    return 0
+
+
+def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for algo in sorted({r["algo"] for r in rows}):
+        rs = [r for r in rows if r["algo"] == algo]
+        pushes = [p for r in rs for p in r["pushes"]]
+        ex = [u for r in rs for u in r["executed_utility"]]
+        out[algo] = {
+            "solved": f"{sum(r['solved'] for r in rs)}/{sum(r['seeds'] for r in rs)}",
+            "median_pushes_to_first_solution": _median(pushes),
+            "executed_passable": f"{sum(u >= 1 for u in ex)}/{len(ex)}",
+        }
+    # EBTTS against TTS, per (scenario, budget) where both solved.
+    ratios = []
+    for r in rows:
+        if r["algo"] != "ebtts" or not r["pushes"]:
+            continue
+        t = next(
+            (
+                x
+                for x in rows
+                if x["algo"] == "tts"
+                and x["scenario"] == r["scenario"]
+                and x["budget_s"] == r["budget_s"]
+                and x["pushes"]
+            ),
+            None,
+        )
+        if t is not None:
+            ratios.append(statistics.median(r["pushes"]) / statistics.median(t["pushes"]))
+    out["ebtts_over_tts_pushes_median_ratio"] = _median(ratios)
+    return out
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "obstruction",
+        help="UCT, TTS and EBTTS on the scenario suite, executed in the emulated world (json)",
+        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="example: onboard bench obstruction --names one-box,lookalike --budgets 2 "
+        "--seeds 2 --json",
+    )
+    p.add_argument("--scenarios", default="models/scenarios", metavar="DIR")
+    p.add_argument("--names", default=None, help="comma-separated subset of scenarios")
+    p.add_argument("--budgets", default="2,5,10", help="wall-clock budgets, s (default 2,5,10)")
+    p.add_argument("--algos", default="uct,tts,ebtts")
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument(
+        "--memory-budget-s",
+        type=float,
+        default=10.0,
+        help="TTS budget for solving each scenario to remember it",
+    )
+    p.add_argument("--models", default="models", metavar="DIR")
+    p.add_argument(
+        "--no-execute",
+        dest="execute",
+        action="store_false",
+        help="skip executing the plans in the emulated world",
+    )
+    p.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    p.set_defaults(func=run)
