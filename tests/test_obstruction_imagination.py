@@ -209,3 +209,39 @@ def test_a_solved_scene_is_remembered_and_recalled_for_a_similar_one(tmp_path):
     assert set(recall.scores) <= {
         a.name for a in ObstructionDomain(Imagination(offset)).actions(s0)
     }
+
+
+def test_bench_obstruction_reports_every_scenario_budget_and_algorithm():
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "onboard",
+            "bench",
+            "obstruction",
+            "--names",
+            "one-box,box-offset",
+            "--budgets",
+            "1",
+            "--seeds",
+            "1",
+            "--algos",
+            "tts,ebtts",
+            "--memory-budget-s",
+            "2",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    keys = {(row["scenario"], row["algo"]) for row in doc["rows"]}
+    assert keys == {(s, a) for s in ("one-box", "box-offset") for a in ("tts", "ebtts")}
+    ebtts = [row for row in doc["rows"] if row["algo"] == "ebtts"]
+    # Leave-one-out: a scenario never recalls itself.
+    assert all(row["scenario"] not in row["memories"] for row in ebtts)
+    for row in doc["rows"]:
+        assert row["solved"] <= row["seeds"]
+        assert len(row["pushes"]) == row["solved"]
