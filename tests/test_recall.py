@@ -217,47 +217,49 @@ def test_observation_of_the_wrong_length_is_rejected(tmp_path):
         m.project(np.zeros(m.n_features + 1))
 
 
+_BLOCK_ALL_BUT_NUMPY = """
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("sklearn", "scipy", "pybullet", "matplotlib", "sim_hw"):
+            raise ImportError("blocked: " + name)
+sys.meta_path.insert(0, Block())
+"""
+
+
+def _numpy_only(body: str) -> str:
+    """Run ``body`` in a fresh interpreter where only numpy (of the heavy packages) imports."""
+    out = subprocess.run(
+        [sys.executable, "-c", _BLOCK_ALL_BUT_NUMPY + textwrap.dedent(body)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    return out.stdout
+
+
 def test_model_loads_and_recalls_in_a_fresh_process_with_numpy_only(tmp_path):
     _model(tmp_path)
-    script = textwrap.dedent(
+    out = _numpy_only(
         f"""
-        import sys
-        class Block:
-            def find_spec(self, name, path=None, target=None):
-                if name.split(".")[0] in ("sklearn", "scipy", "pybullet", "matplotlib", "sim_hw"):
-                    raise ImportError("blocked: " + name)
-        sys.meta_path.insert(0, Block())
-        import numpy as np
         from onboard.recall.model import load_model
         m = load_model({str(tmp_path)!r})
-        r = m.recall(m.rrvs[3], k=2)
-        print(r[0].object_id)
+        print(m.recall(m.rrvs[3], k=2)[0].object_id)
         """
     )
-    out = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, timeout=60, check=True
-    )
-    assert out.stdout.strip() == "obj-03"
+    assert out.strip() == "obj-03"
 
 
 def test_the_shipped_model_loads_in_a_fresh_process_through_the_numpy_only_path():
     models = Path(__file__).resolve().parents[1] / "models"
-    script = textwrap.dedent(
+    out = _numpy_only(
         f"""
-        import sys
-        class Block:
-            def find_spec(self, name, path=None, target=None):
-                if name.split(".")[0] in ("sklearn", "scipy", "pybullet", "matplotlib", "sim_hw"):
-                    raise ImportError("blocked: " + name)
-        sys.meta_path.insert(0, Block())
         from onboard.recall.model import load_model
         m = load_model({str(models)!r})
         top = m.recall(m.rrvs[0], k=1)[0]
         print(m.n_components, len(m.object_ids), top.object_id == m.object_ids[0], m.view)
         """
     )
-    out = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, timeout=60, check=True
-    )
-    d, n, ok, view = out.stdout.split()
+    d, n, ok, view = out.split()
     assert int(d) >= 2 and int(n) >= 100 and ok == "True" and view in VIEWS

@@ -61,6 +61,7 @@ from onboard.research.metrics import (
     a_table,
     vargha_delaney_a,
 )
+from onboard.research.techniques import DISPLAY_NAMES
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -87,18 +88,7 @@ __all__ = [
 
 DATASETS: tuple[str, ...] = ("primitive", "complex", "combined")
 
-TECHNIQUE_LABELS: dict[str, str] = {
-    "pca": "PCA",
-    "sammon": "Sammon",
-    "isomap": "Isomap",
-    "landmark_isomap": "Landmark Isomap",
-    "lle": "LLE",
-    "laplacian": "Laplacian",
-    "kernel_pca": "KernelPCA",
-    "sne": "SNE",
-    "symsne": "SymSNE",
-    "tsne": "tSNE",
-}
+TECHNIQUE_LABELS: dict[str, str] = dict(DISPLAY_NAMES)
 """The thesis' ten techniques in its order (Table 4.2), with the names it prints."""
 
 THESIS_SECONDS: dict[str, tuple[float, float, float]] = {
