@@ -245,3 +245,17 @@ def test_bench_obstruction_reports_every_scenario_budget_and_algorithm():
     for row in doc["rows"]:
         assert row["solved"] <= row["seeds"]
         assert len(row["pushes"]) == row["solved"]
+
+
+def test_the_seed_experience_memory_loads_and_recalls_a_suite_scenario():
+    from onboard.obstruction.ebtts import SceneRRVs, scene_key
+    from onboard.obstruction.experience import ExperienceMemory
+    from onboard.recall.model import load_model
+    from sim_hw.scenarios import scenario
+
+    root = Path(__file__).resolve().parents[1] / "models"
+    memory = ExperienceMemory.load(root / "experience.json")
+    assert len(memory) >= 8
+    rrvs = SceneRRVs(load_model(root))
+    best, q = memory.best_q(scene_key(scenario("rubble"), rrvs))
+    assert best is not None and q > 0.9
