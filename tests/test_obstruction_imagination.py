@@ -179,8 +179,19 @@ def test_the_exported_scenarios_in_models_are_the_suite(tmp_path):
 
     shipped = Path(__file__).resolve().parents[1] / "models" / "scenarios"
     assert sorted(p.stem for p in shipped.glob("*.json")) == sorted(scenario_names())
+
+    def portable(scene):  # mesh paths are where pybullet_data lies on this machine
+        d = scene.to_dict()
+        for o in d["objects"]:
+            o["spec"].pop("mesh_path", None)
+        return d
+
     for name in scenario_names():
-        assert load_scene(name, shipped).to_dict() == scenario(name).to_dict()
+        shipped_scene = load_scene(name, shipped)
+        assert portable(shipped_scene) == portable(scenario(name))
+        assert all(
+            Path(o.spec.mesh_path).exists() for o in shipped_scene.objects if o.spec.mesh_path
+        )
 
 
 def test_a_solved_scene_is_remembered_and_recalled_for_a_similar_one(tmp_path):
