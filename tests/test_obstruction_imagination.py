@@ -252,7 +252,9 @@ def test_bench_obstruction_reports_every_scenario_budget_and_algorithm():
     assert keys == {(s, a) for s in ("one-box", "box-offset") for a in ("tts", "ebtts")}
     ebtts = [row for row in doc["rows"] if row["algo"] == "ebtts"]
     # Leave-one-out: a scenario never recalls itself.
-    assert all(row["scenario"] not in row["memories"] for row in ebtts)
+    assert all(
+        all(not m.startswith(row["scenario"] + "#") for m in row["memories"]) for row in ebtts
+    )
     for row in doc["rows"]:
         assert row["solved"] <= row["seeds"]
         assert len(row["pushes"]) == row["solved"]

@@ -60,11 +60,12 @@ def run(args: argparse.Namespace) -> int:
     from onboard.obstruction.ebtts import (
         SceneRRVs,
         empty_memory,
+        path_memories,
         provider,
         root_action_stats,
         scene_key,
     )
-    from onboard.obstruction.plan import load_scene, plan_scene
+    from onboard.obstruction.plan import load_scene, plan_scene, replay_plan
     from onboard.recall.model import load_model
 
     sdir = Path(args.scenarios)
@@ -76,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
     scenes = {n: load_scene(n, sdir) for n in names}
     rrvs = SceneRRVs(load_model(args.models))
     # Solve every scenario once with TTS to learn from (leave-one-out memories).
-    learnt: dict[str, tuple[Any, dict]] = {}
+    learnt: dict[str, list[tuple[Any, dict]]] = {}
     if "ebtts" in algos:
         for n in tqdm(names, desc="memories", file=sys.stderr):
             tree: dict = {}
@@ -88,8 +89,13 @@ def run(args: argparse.Namespace) -> int:
                 tree=tree,
                 stop_on_goal=False,
             )
-            if doc["reaches_goal"]:
-                learnt[n] = (scene_key(scenes[n], rrvs), root_action_stats(tree))
+            if not doc["reaches_goal"]:
+                continue
+            if args.memory == "path":
+                acts = replay_plan(scenes[n], doc)
+                learnt[n] = path_memories(scenes[n], tree, acts, rrvs)
+            else:
+                learnt[n] = [(scene_key(scenes[n], rrvs), root_action_stats(tree))]
     rows = []
     total = len(names) * len(budgets) * len(algos) * args.seeds
     bar = tqdm(total=total, desc="plans", file=sys.stderr)
@@ -101,9 +107,12 @@ def run(args: argparse.Namespace) -> int:
             scene_file.write_text(json.dumps(scene.to_dict()))
             memory = empty_memory(rrvs.model)
             recalled_from = []
-            for other, (key, stats) in learnt.items():
-                if other != n and memory.add_solved(key, stats, memory_id=other):
-                    recalled_from.append(other)
+            for other, entries in learnt.items():
+                if other == n:
+                    continue
+                for k, (key, stats) in enumerate(entries):
+                    if memory.add_solved(key, stats, memory_id=f"{other}#{k}"):
+                        recalled_from.append(f"{other}#{k}")
             exp = provider(memory, scene, rrvs) if "ebtts" in algos else None
             for budget in budgets:
                 for algo in algos:
@@ -141,7 +150,12 @@ def run(args: argparse.Namespace) -> int:
                         }
                     )
     bar.close()
-    doc = {"benchmark": "obstruction", "rows": rows, "summary": _summary(rows)}
+    doc = {
+        "benchmark": "obstruction",
+        "memory": args.memory,
+        "rows": rows,
+        "summary": _summary(rows),
+    }
     if args.json:
         emit_json(doc)
     else:
@@ -213,6 +227,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=10.0,
         help="TTS budget for solving each scenario to remember it",
+    )
+    p.add_argument(
+        "--memory",
+        default="path",
+        choices=["path", "root"],
+        help="remember every scene along each solution (path, default) or only "
+        "the solved scene with its root statistics (root, as the thesis)",
     )
     p.add_argument("--models", default="models", metavar="DIR")
     p.add_argument(

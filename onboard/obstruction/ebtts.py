@@ -26,7 +26,14 @@ from onboard.obstruction.scene import LoopClosureMatcher, SceneKey, SceneMetric,
 from onboard.obstruction.world import ObstructionScene
 from onboard.recall.model import RecallModel
 
-__all__ = ["SceneRRVs", "provider", "root_action_stats", "scene_key"]
+__all__ = [
+    "SceneRRVs",
+    "node_action_stats",
+    "path_memories",
+    "provider",
+    "root_action_stats",
+    "scene_key",
+]
 
 
 class SceneRRVs:
@@ -81,15 +88,51 @@ def provider(
 
 def root_action_stats(tree: dict[str, Any]) -> dict[str, tuple[int, float]]:
     """(visits, mean reward) of every root action whose successor was searched."""
-    nodes = {n["id"]: n for n in tree["nodes"]}
     root = next(n for n in tree["nodes"] if n["parent"] is None)
+    return node_action_stats(tree, root["id"])
+
+
+def node_action_stats(tree: dict[str, Any], node_id: int) -> dict[str, tuple[int, float]]:
+    """(visits, mean reward) of every action of a node whose successor was searched."""
+    nodes = {n["id"]: n for n in tree["nodes"]}
     stats: dict[str, tuple[int, float]] = {}
-    for e in root["edges"]:
+    for e in nodes[node_id]["edges"]:
         child = nodes.get(e["child"]) if e["child"] is not None else None
         if child is None or e["status"] != "live" or not child["n"]:
             continue
         stats[e["action"]] = (int(child["n"]), float(child["s"]) / float(child["n"]))
     return stats
+
+
+def path_memories(
+    scene: ObstructionScene,
+    tree: dict[str, Any],
+    actions: list[Any],
+    rrvs: SceneRRVs,
+) -> list[tuple[SceneKey, dict[str, tuple[int, float]]]]:
+    """The scenes along a solved plan, each with its node's action statistics.
+
+    The thesis remembers a solved scene; its bias then helps only the first push, since
+    the scene changes with every push. Remembering the plan's intermediate scenes too
+    gives the deeper nodes of a later search something to recall.
+    """
+    from onboard.obstruction.imagination import Imagination
+
+    nodes = {n["id"]: n for n in tree["nodes"]}
+    node = next(n for n in tree["nodes"] if n["parent"] is None)
+    out = []
+    with Imagination(scene) as im:
+        state = im.initial_state()
+        for a in actions:
+            stats = node_action_stats(tree, node["id"])
+            if stats:
+                out.append((scene_key(scene, rrvs, state), stats))
+            edge = next((e for e in node["edges"] if e["action"] == a.name), None)
+            if edge is None or edge["child"] is None or edge["child"] not in nodes:
+                break
+            node = nodes[edge["child"]]
+            state = im.push(state, a).state
+    return out
 
 
 def empty_memory(model: RecallModel) -> ExperienceMemory:
