@@ -64,6 +64,7 @@ __all__ = [
     "mesh_volume",
     "primitive_catalogue",
     "pybullet_data_path",
+    "rotated_half_extents",
     "sphere_spec",
 ]
 
@@ -241,14 +242,20 @@ def _rotation_matrix(orientation_xyzw: Sequence[float]) -> np.ndarray:
     )
 
 
+def rotated_half_extents(half_m: Sequence[float], orientation_xyzw: Sequence[float]) -> Vec3:
+    """World-axis-aligned half extents (m) of a box with half extents ``half_m`` rotated
+    by the quaternion (exact for the box, not for a tighter box of a rotated shape)."""
+    r = np.abs(_rotation_matrix(orientation_xyzw))
+    return _t3(r @ np.asarray(half_m, dtype=float))
+
+
 def bbox_for_orientation(spec: ObjectSpec, orientation_xyzw: Sequence[float]) -> Vec3:
     """World-axis-aligned half extents (m) of the object's bbox rotated by the quaternion.
 
-    Exact for the bbox (not the tighter box of the rotated shape). For the six
-    "face down" orientations of the protocol it is a permutation of the half extents.
+    For the six "face down" orientations of the protocol it is a permutation of the half
+    extents.
     """
-    r = np.abs(_rotation_matrix(orientation_xyzw))
-    return _t3(r @ np.asarray(spec.bbox_half_extents_m))
+    return rotated_half_extents(spec.bbox_half_extents_m, orientation_xyzw)
 
 
 def check_fits_arena(spec: ObjectSpec, arena_half_size_m: float, margin_m: float) -> None:

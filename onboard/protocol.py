@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckSpec, build_epuck, drive
+from onboard.objects import rotated_half_extents
 from onboard.physics import PhysicsConfig, PhysicsWorld
 
 if TYPE_CHECKING:
@@ -174,14 +175,6 @@ class RunGeometry:
     offset_m: float
 
 
-def _rotate_half_extents(half: np.ndarray, q: tuple[float, float, float, float]) -> np.ndarray:
-    """World-axis-aligned half extents of a box with half extents ``half`` rotated by q."""
-    import pybullet as p
-
-    m = np.abs(np.array(p.getMatrixFromQuaternion(q)).reshape(3, 3))
-    return m @ half
-
-
 def run_geometry(
     bbox_half_extents_m: tuple[float, float, float],
     config: ProtocolConfig,
@@ -193,7 +186,7 @@ def run_geometry(
     index = 0
     for d in config.down_faces:
         q = DOWN_FACES[d][1]
-        h = _rotate_half_extents(half, q)
+        h = rotated_half_extents(half, q)
         obj_pos = (0.0, 0.0, float(h[2]))
         for f in config.out_faces:
             nx, ny = OUT_FACES[f][1]

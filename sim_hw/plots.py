@@ -78,8 +78,8 @@ def plot_object(log: ObjectLog, path: str | Path) -> Path:
 
 
 def _footprint_half(log: ObjectLog, run: int) -> tuple[float, float]:
-    from onboard.protocol import _rotate_half_extents
+    from onboard.objects import rotated_half_extents
 
     q = log.geometry[run].object_orientation_xyzw
-    h = _rotate_half_extents(np.asarray(log.spec["bbox_half_extents_m"], dtype=float), q)
+    h = rotated_half_extents(log.spec["bbox_half_extents_m"], q)
     return float(h[0]), float(h[1])
