@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckSpec
-from onboard.obstruction.imagination import Imagination, ImaginedState, PushAction
-from onboard.obstruction.world import ObstructionScene, RobotPose, build_scene
+from onboard.obstruction.imagination import Imagination, PushAction, read_state
+from onboard.obstruction.world import ObstructionScene, build_scene
 from onboard.physics import PhysicsWorld
 from sim_hw.hardware import EmulatedEPuck
 
@@ -123,19 +123,6 @@ def _densify(path: np.ndarray, step_m: float) -> np.ndarray:
     return np.asarray(out)
 
 
-def _state_of(world: PhysicsWorld, ids: tuple[int, ...], bot: EmulatedEPuck) -> ImaginedState:
-    import pybullet as p
-
-    c = world.client_id
-    poses = [p.getBasePositionAndOrientation(b, physicsClientId=c) for b in ids]
-    g = bot.ground_truth_pose()
-    return ImaginedState(
-        tuple(tuple(float(v) for v in pos) for pos, _ in poses),
-        tuple(tuple(float(v) for v in q) for _, q in poses),
-        RobotPose(g.x_m, g.y_m, g.yaw_rad),
-    )  # type: ignore[arg-type]
-
-
 def execute_plan(
     scene: ObstructionScene,
     actions: list[PushAction],
@@ -151,13 +138,14 @@ def execute_plan(
         bot = EmulatedEPuck(world, robot, (r0.x_m, r0.y_m), r0.yaw_rad)
         bot.run_for(0.5)
         drv = _Driver(world, bot, robot)
-        state = _state_of(world, built.object_ids, bot)
+        state = read_state(world.client_id, built.object_ids, bot.body.body_id)
         u0 = planner_view.utility(state).score
         report = ExecutionReport(scene.name, u0, u0, u0 >= 1.0, predicted_utility)
         for a in actions:
-            target = planner_view.approach_pose(state, a)
+            polys = planner_view.footprints(state)
+            target = planner_view.approach_pose(state, a, polys)
             reach = planner_view.evaluator.reachable(
-                planner_view.footprints(state),
+                polys,
                 (state.robot.x_m, state.robot.y_m),
                 (target.x_m, target.y_m),
                 snap_m=0.02,
@@ -175,7 +163,7 @@ def execute_plan(
                     math.hypot(g.x_m - target.x_m, g.y_m - target.y_m), 4
                 )
                 drv.push(a.duration_s)
-            state = _state_of(world, built.object_ids, bot)
+            state = read_state(world.client_id, built.object_ids, bot.body.body_id)
             entry["utility_after"] = round(planner_view.utility(state).score, 4)
             report.pushes.append(entry)
         report.achieved_utility = planner_view.utility(state).score

@@ -27,6 +27,7 @@ answers: *from this state, what does this push do?*
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,7 @@ __all__ = [
     "ImaginedState",
     "PushAction",
     "PushOutcome",
+    "read_state",
 ]
 
 APPROACH_GAP_M = 0.01
@@ -152,9 +154,17 @@ class Imagination:
         return self.evaluator.widest_path(self.footprints(state), with_path=with_path)
 
     # -- pushes ---------------------------------------------------------------------
-    def approach_pose(self, state: ImaginedState, action: PushAction) -> RobotPose:
-        """Where the robot starts a push: behind the footprint, facing the push."""
-        poly = self.footprints(state)[action.object_index]
+    def approach_pose(
+        self,
+        state: ImaginedState,
+        action: PushAction,
+        footprints: list[np.ndarray] | None = None,
+    ) -> RobotPose:
+        """Where the robot starts a push: behind the footprint, facing the push.
+        ``footprints`` (of ``state``) saves recomputing them when the caller has them."""
+        if footprints is None:
+            footprints = self.footprints(state)
+        poly = footprints[action.object_index]
         nx, ny = _DIRECTIONS[action.direction]
         tx, ty = -ny, nx  # the push's left
         along = poly @ np.array([nx, ny])
@@ -172,9 +182,10 @@ class Imagination:
         world = self.open()._world
         assert world is not None
         c = world.client_id
-        target = self.approach_pose(state, action)
+        polys = self.footprints(state)
+        target = self.approach_pose(state, action, polys)
         reach = self.evaluator.reachable(
-            self.footprints(state),
+            polys,
             (state.robot.x_m, state.robot.y_m),
             (target.x_m, target.y_m),
             snap_m=0.02,  # after a push the robot touches the object it pushed
@@ -214,13 +225,20 @@ class Imagination:
                 break
         self.physics_steps += n + settle
         self.pushes += 1
-        poses = [p.getBasePositionAndOrientation(b, physicsClientId=c) for b in self._objects]
-        rpos, rorn = p.getBasePositionAndOrientation(rb.body_id, physicsClientId=c)
-        ryaw = p.getEulerFromQuaternion(rorn)[2]
-        pushed = math.hypot(rpos[0] - target.x_m, rpos[1] - target.y_m)
-        new = ImaginedState(
-            tuple(tuple(float(v) for v in pp) for pp, _ in poses),
-            tuple(tuple(float(v) for v in q) for _, q in poses),
-            RobotPose(float(rpos[0]), float(rpos[1]), float(ryaw)),
-        )  # type: ignore[arg-type]
+        new = read_state(c, self._objects, rb.body_id)
+        pushed = math.hypot(new.robot.x_m - target.x_m, new.robot.y_m - target.y_m)
         return PushOutcome(new, True, float(reach.length_m), pushed)
+
+
+def read_state(client: int, object_ids: Sequence[int], robot_body_id: int) -> ImaginedState:
+    """The state of a PyBullet world: every object's body pose and the robot's pose."""
+    import pybullet as p
+
+    poses = [p.getBasePositionAndOrientation(b, physicsClientId=client) for b in object_ids]
+    rpos, rorn = p.getBasePositionAndOrientation(robot_body_id, physicsClientId=client)
+    ryaw = p.getEulerFromQuaternion(rorn)[2]
+    return ImaginedState(
+        tuple(tuple(float(v) for v in pp) for pp, _ in poses),
+        tuple(tuple(float(v) for v in q) for _, q in poses),
+        RobotPose(float(rpos[0]), float(rpos[1]), float(ryaw)),
+    )  # type: ignore[arg-type]

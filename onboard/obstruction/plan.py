@@ -167,16 +167,14 @@ def draw_plan(
 
     from onboard.obstruction.utility import draw
 
-    with Imagination(scene) as im:
-        panels = [(before, "before"), (after, "after the plan")]
-        fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
-        for ax, (state, label) in zip(axes, panels, strict=True):
-            res = im.utility(state, with_path=True)
-            draw(
-                ax, scene.arena, im.footprints(state), res, title=f"{label}: score {res.score:.2f}"
-            )
-            ax.plot(state.robot.x_m, state.robot.y_m, "o", color="tab:green", ms=6)
-            ax.set_aspect("equal")
+    im = Imagination(scene)  # geometry only: a picture needs no physics world
+    panels = [(before, "before"), (after, "after the plan")]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    for ax, (state, label) in zip(axes, panels, strict=True):
+        res = im.utility(state, with_path=True)
+        draw(ax, scene.arena, im.footprints(state), res, title=f"{label}: score {res.score:.2f}")
+        ax.plot(state.robot.x_m, state.robot.y_m, "o", color="tab:green", ms=6)
+        ax.set_aspect("equal")
     fig.suptitle(title or scene.name)
     fig.tight_layout()
     out = Path(path)
