@@ -107,6 +107,19 @@ class ObjectLog:
     def field_index(self, name: str) -> int:
         return FIELDS.index(name)
 
+    @classmethod
+    def from_result(cls, spec: dict[str, Any], result: ObjectProtocolResult) -> ObjectLog:
+        """The log of a protocol run still in memory (what :func:`write_object` writes)."""
+        return cls(
+            object_id=result.object_id,
+            spec=spec,
+            geometry=[r.geometry for r in result.runs],
+            time_s=result.runs[0].time_s if result.runs else np.zeros(0),
+            samples=result.samples_array(),
+            contact=result.contact_array(),
+            summary=summarise(result),
+        )
+
 
 def _atomic_write_text(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")

@@ -27,7 +27,14 @@ from pathlib import Path
 from typing import Any
 
 from onboard import __version__
-from onboard.dataset import FORMAT_VERSION, MANIFEST, OBJECT_JSON, OBJECTS_DIR, write_object
+from onboard.dataset import (
+    FORMAT_VERSION,
+    MANIFEST,
+    OBJECT_JSON,
+    OBJECTS_DIR,
+    ObjectLog,
+    write_object,
+)
 from onboard.epuck import EPuckSpec, epuck_spec
 from onboard.errors import ConfigError, OnboardError, OutputError
 from onboard.objects import ObjectSpec, catalogue, import_obj
@@ -99,11 +106,9 @@ def _work(
             extra={"robot": robot.variant},
         )
         if png:
-            from onboard.dataset import open_dataset
             from sim_hw.plots import plot_object
 
-            log = open_dataset(out).load(spec.object_id)
-            plot_object(log, folder / "trajectories.png")
+            plot_object(ObjectLog.from_result(spec.to_dict(), result), folder / "trajectories.png")
         return {
             "object_id": spec.object_id,
             "ok": True,

@@ -306,3 +306,20 @@ def test_open_dataset_on_another_format_version_is_a_dataset_error(dataset_dir, 
 def test_loading_an_object_that_is_not_finished_is_a_dataset_error(dataset_dir):
     with pytest.raises(DatasetError, match="not finished"):
         open_dataset(dataset_dir).load("prim-box-0099")
+
+
+def test_png_draws_each_finished_object_from_its_logs(tmp_path):
+    rep = generate(
+        "primitive",
+        tmp_path / "ds",
+        n_objects=2,
+        config=SMALL,
+        csv=False,
+        mcap=False,
+        png=True,
+        progress=False,
+    )
+    assert rep.objects_done == 2 and not rep.failures
+    for oid in ("prim-box-0000", "prim-sphere-0000"):
+        png = tmp_path / "ds" / "objects" / oid / "trajectories.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
