@@ -142,15 +142,7 @@ def execute_plan(
         u0 = planner_view.utility(state).score
         report = ExecutionReport(scene.name, u0, u0, u0 >= 1.0, predicted_utility)
         for a in actions:
-            polys = planner_view.footprints(state)
-            target = planner_view.approach_pose(state, a, polys)
-            reach = planner_view.evaluator.reachable(
-                polys,
-                (state.robot.x_m, state.robot.y_m),
-                (target.x_m, target.y_m),
-                snap_m=0.02,
-                with_path=True,
-            )
+            target, reach = planner_view.approach(state, a, with_path=True)
             entry: dict[str, Any] = {"action": a.name, "reachable": bool(reach.reachable)}
             if reach.reachable and reach.path is not None:
                 path = np.asarray(reach.path, dtype=float)

@@ -34,7 +34,7 @@ import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckSpec, drive
 from onboard.obstruction.scene import action_name
-from onboard.obstruction.utility import UtilityEvaluator, WidestPath
+from onboard.obstruction.utility import Reachability, UtilityEvaluator, WidestPath
 from onboard.obstruction.world import ObstructionScene, PlacedObject, RobotPose, build_scene
 from onboard.physics import PhysicsConfig, PhysicsWorld
 
@@ -175,13 +175,11 @@ class Imagination:
         lateral = mid + action.offset * width
         return RobotPose(nx * back + tx * lateral, ny * back + ty * lateral, math.atan2(ny, nx))
 
-    def push(self, state: ImaginedState, action: PushAction) -> PushOutcome:
-        """Imagine one push from ``state``; deterministic in (state, action)."""
-        import pybullet as p
-
-        world = self.open()._world
-        assert world is not None
-        c = world.client_id
+    def approach(
+        self, state: ImaginedState, action: PushAction, *, with_path: bool = False
+    ) -> tuple[RobotPose, Reachability]:
+        """The push's approach pose and whether (and how far, by which path) the robot
+        can drive there from where it is without touching anything."""
         polys = self.footprints(state)
         target = self.approach_pose(state, action, polys)
         reach = self.evaluator.reachable(
@@ -189,7 +187,18 @@ class Imagination:
             (state.robot.x_m, state.robot.y_m),
             (target.x_m, target.y_m),
             snap_m=0.02,  # after a push the robot touches the object it pushed
+            with_path=with_path,
         )
+        return target, reach
+
+    def push(self, state: ImaginedState, action: PushAction) -> PushOutcome:
+        """Imagine one push from ``state``; deterministic in (state, action)."""
+        import pybullet as p
+
+        world = self.open()._world
+        assert world is not None
+        c = world.client_id
+        target, reach = self.approach(state, action)
         if not reach.reachable:
             return PushOutcome(state, False, 0.0, 0.0)
         for body, pos, orn in zip(
