@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from onboard.errors import OnboardError
+from onboard.manifest import read_versioned_json
 from onboard.protocol import FIELDS, ObjectProtocolResult, RunGeometry
 
 __all__ = [
@@ -297,24 +298,11 @@ class Dataset:
 def open_dataset(path: str | Path) -> Dataset:
     """Open a dataset folder written by ``sim-hw dataset``; checks its format version."""
     root = Path(path)
-    mpath = root / MANIFEST
-    if not mpath.exists():
-        raise DatasetError(
-            "no manifest.json: not a dataset folder",
-            subject=str(root),
-            hint="generate one with `sim-hw dataset --set primitive --out DIR`",
-        )
-    try:
-        manifest = json.loads(mpath.read_text())
-    except json.JSONDecodeError as exc:
-        raise DatasetError(
-            f"manifest is not valid JSON ({exc})", subject=str(mpath), hint="regenerate it"
-        ) from None
-    version = manifest.get("format_version")
-    if version != FORMAT_VERSION:
-        raise DatasetError(
-            f"dataset format version {version!r}, this onboard reads {FORMAT_VERSION}",
-            subject=str(mpath),
-            hint="regenerate the dataset with this version of sim-hw",
-        )
+    manifest = read_versioned_json(
+        root / MANIFEST,
+        version=FORMAT_VERSION,
+        error=DatasetError,
+        kind="dataset",
+        remedy="generate the dataset with this version: sim-hw dataset --set SET --out DIR",
+    )
     return Dataset(root, manifest)

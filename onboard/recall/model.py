@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from onboard.errors import OnboardError
+from onboard.manifest import read_versioned_json
 
 __all__ = [
     "MODEL_FORMAT_VERSION",
@@ -238,24 +239,13 @@ def fit_pca(
 def load_model(model_dir: str | Path) -> RecallModel:
     """Load and verify a model folder; any problem is a RecallModelError naming the file."""
     root = Path(model_dir)
-    mpath = root / MANIFEST
-    if not mpath.exists():
-        raise RecallModelError(
-            "missing model manifest",
-            subject=str(mpath),
-            hint="build the model with `onboard recall fit --data DIR --out DIR`",
-        )
-    try:
-        manifest = json.loads(mpath.read_text())
-    except json.JSONDecodeError as exc:
-        raise RecallModelError(f"not valid JSON ({exc})", subject=str(mpath)) from None
-    version = manifest.get("format_version")
-    if version != MODEL_FORMAT_VERSION:
-        raise RecallModelError(
-            f"model format version {version!r}, this onboard reads {MODEL_FORMAT_VERSION}",
-            subject=str(mpath),
-            hint="rebuild the model with this version: onboard recall fit",
-        )
+    manifest = read_versioned_json(
+        root / MANIFEST,
+        version=MODEL_FORMAT_VERSION,
+        error=RecallModelError,
+        kind="model",
+        remedy="build the model with this version: onboard recall fit --data DIR --out DIR",
+    )
     files = manifest.get("files", {})
     for name in _FILES:
         path = root / name

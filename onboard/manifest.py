@@ -1,0 +1,44 @@
+"""Versioned JSON manifests: the one reader for every folder the product writes.
+
+Datasets (``manifest.json`` of ``sim-hw dataset``) and recall models (``manifest.json``
+of ``onboard recall fit``) both start with a JSON manifest carrying ``format_version``;
+reading one fails the same way everywhere — missing, not JSON, another version — with
+an error that names the file and says how to make a good one.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from onboard.errors import OnboardError
+
+__all__ = ["read_versioned_json"]
+
+
+def read_versioned_json(
+    path: str | Path, *, version: int, error: type[OnboardError], kind: str, remedy: str
+) -> dict[str, Any]:
+    """The manifest at ``path`` if it exists, is a JSON object and has ``version``.
+
+    ``kind`` names what the manifest describes ("dataset", "model") in the messages;
+    ``remedy`` is the hint of every error.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise error(f"missing {kind} manifest", subject=str(p), hint=remedy)
+    try:
+        doc = json.loads(p.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise error(
+            f"{kind} manifest is not valid JSON ({exc})", subject=str(p), hint=remedy
+        ) from None
+    found = doc.get("format_version") if isinstance(doc, dict) else None
+    if found != version:
+        raise error(
+            f"{kind} format version {found!r}, this onboard reads {version}",
+            subject=str(p),
+            hint=remedy,
+        )
+    return doc
