@@ -129,11 +129,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         tree=tree,
     )
     if args.remember and doc["reaches_goal"]:
-        from onboard.obstruction.ebtts import root_action_stats, scene_key
+        from onboard.obstruction.ebtts import remember_plan
 
-        kept = memory.add_solved(scene_key(scene, rrvs), root_action_stats(tree))
+        doc["remembered"] = remember_plan(
+            memory, scene, tree, doc, rrvs, mode=args.remember_mode, memory_id=scene.name
+        )
         memory.save(args.remember)
-        doc["remembered"] = kept
     if args.out:
         Path(args.out).write_text(json.dumps(doc, indent=1) + "\n")
     if args.png:
@@ -190,6 +191,13 @@ def _add_plan(commands: argparse._SubParsersAction) -> None:
         default=None,
         metavar="FILE",
         help="add the solved scene to this experience memory (created if absent)",
+    )
+    p.add_argument(
+        "--remember-mode",
+        default="path",
+        choices=["path", "root"],
+        help="with --remember: offer every scene along the plan (path, default) or only "
+        "the solved scene with its root statistics (root, as the thesis)",
     )
     p.add_argument(
         "--models", default="models", metavar="DIR", help="recall model folder (default models)"

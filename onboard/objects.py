@@ -64,6 +64,7 @@ __all__ = [
     "mesh_volume",
     "primitive_catalogue",
     "pybullet_data_path",
+    "quat_multiply",
     "rotated_half_extents",
     "sphere_spec",
 ]
@@ -239,6 +240,20 @@ def _rotation_matrix(orientation_xyzw: Sequence[float]) -> np.ndarray:
             [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
             [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
         ]
+    )
+
+
+def quat_multiply(
+    a: tuple[float, float, float, float], b: tuple[float, float, float, float]
+) -> tuple[float, float, float, float]:
+    """The rotation ``a ∘ b`` (b first, then a) of two xyzw quaternions."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
     )
 
 

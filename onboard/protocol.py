@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckSpec, build_epuck, drive
-from onboard.objects import rotated_half_extents
+from onboard.objects import quat_multiply, rotated_half_extents
 from onboard.physics import PhysicsConfig, PhysicsWorld
 
 if TYPE_CHECKING:
@@ -179,13 +179,22 @@ def run_geometry(
     bbox_half_extents_m: tuple[float, float, float],
     config: ProtocolConfig,
     robot: EPuckSpec = EPUCK1,
+    base_orientation_xyzw: tuple[float, float, float, float] | None = None,
 ) -> list[RunGeometry]:
-    """The start configurations of every run of the protocol, in run order."""
+    """The start configurations of every run of the protocol, in run order.
+
+    ``base_orientation_xyzw`` probes the object *as it lies*: each down face's rotation
+    is applied on top of it, so down face 0 is the object in that very orientation and
+    the out faces are the world's ±x, ±y sides of it (how a scene probes its objects,
+    :mod:`onboard.obstruction.ebtts`). The default is the object's own frame (§4.3).
+    """
     half = np.asarray(bbox_half_extents_m, dtype=float)
     runs: list[RunGeometry] = []
     index = 0
     for d in config.down_faces:
         q = DOWN_FACES[d][1]
+        if base_orientation_xyzw is not None:
+            q = quat_multiply(q, tuple(float(v) for v in base_orientation_xyzw))  # type: ignore[arg-type]
         h = rotated_half_extents(half, q)
         obj_pos = (0.0, 0.0, float(h[2]))
         for f in config.out_faces:
@@ -440,11 +449,12 @@ def run_protocol(
     config: ProtocolConfig | None = None,
     robot: EPuckSpec = EPUCK1,
     runs: list[int] | None = None,
+    base_orientation_xyzw: tuple[float, float, float, float] | None = None,
 ) -> ObjectProtocolResult:
     """Run the protocol (or the listed runs of it) on one object; deterministic.
 
     Each run's log depends only on the spec, the configuration and the run's index, not
-    on which other runs are requested.
+    on which other runs are requested. ``base_orientation_xyzw``: see :func:`run_geometry`.
     """
     from onboard.objects import check_fits_arena
 
@@ -454,7 +464,7 @@ def run_protocol(
     check_fits_arena(
         spec, cfg.arena_half_size_m, cfg.start_gap_m + 2.0 * robot.body_radius_m + drive_m
     )
-    geoms = run_geometry(spec.bbox_half_extents_m, cfg, robot)
+    geoms = run_geometry(spec.bbox_half_extents_m, cfg, robot, base_orientation_xyzw)
     wanted = range(len(geoms)) if runs is None else sorted(set(runs))
     by_down: dict[int, list[RunGeometry]] = {}
     for k in wanted:

@@ -28,8 +28,13 @@ centre), ``three-objects`` (2: a box, then one of two soft-toy meshes), ``heavy-
 ``rubble`` (2: five mixed objects in two rows, one of them heavy, the second push only
 reachable after the first). Then the knowledge-transfer case: ``lookalike`` is
 ``two-boxes`` with each box replaced by a different mesh of the same footprint and
-about the same mass (:data:`MIRRORS`); the same pushes move them alike (within 2 cm), so
-a planner that remembers ``two-boxes`` should solve it faster.
+about the same mass (:data:`MIRRORS`); every push the planner can make on the first
+scene moves them alike (within 1 cm, tested), so a planner that remembers
+``two-boxes`` should solve it faster. (A stone slab — a frustum — first stood in for
+the first box: it matched on the reference pushes but a centred push moved it 2.2 cm
+further than the box, enough that two-boxes' remembered plan failed on it; a scene
+whose objects do not respond alike is not a transfer case, so the slab is now a
+domino, whose rounded mesh responds like the box.)
 
 Masses follow the dataset's density (200 kg/m³). The heavy box (20 × 20 × 13 cm,
 1.04 kg) needs 0.5 · 1.04 kg · 9.81 m/s² = 5.1 N to slide. Measured in PyBullet: an
@@ -59,6 +64,7 @@ from onboard.objects import (
     catalogue,
     import_obj,
     pybullet_data_path,
+    quat_multiply,
     sphere_spec,
 )
 from onboard.obstruction.utility import (  # _body_points: the hull the footprints use
@@ -136,18 +142,6 @@ def _scaled_mesh(object_id: str, relative_path: str, size_m: Sequence[float]) ->
     return import_obj(path, scale=scale, object_id=object_id)
 
 
-def _qmul(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float, float]:
-    """Hamilton product a ⊗ b of (x, y, z, w) quaternions: rotate by b, then by a."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    )
-
-
 def _rot(q: Sequence[float]) -> np.ndarray:
     x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
     return np.array(
@@ -177,7 +171,7 @@ def _place(
         return resting_pose(spec, x_m, y_m, yaw)
     tilt = np.asarray(tilt_xyzw, dtype=float)
     tilt = tuple(float(v) for v in tilt / np.linalg.norm(tilt))
-    q = _qmul((0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)), tilt)
+    q = quat_multiply((0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)), tilt)
     rot = _rot(q)
     pts = _body_points(spec) @ rot.T  # hull points relative to the centre of mass
     centre = (pts.max(axis=0) + pts.min(axis=0)) / 2.0
@@ -292,12 +286,12 @@ def _rubble() -> ObstructionScene:
 
 
 def _lookalike() -> ObstructionScene:
-    slab = _scaled_mesh("mesh-stone-plank", "stone.obj", (0.24, 0.06, 0.04))
+    slab = _scaled_mesh("mesh-domino-plank", "domino/domino.obj", (0.24, 0.06, 0.04))
     beam = _scaled_mesh("mesh-prism-beam", "toys/prism.obj", (0.24, 0.04, 0.06))
     return _scene(
         "lookalike",
         "two-boxes with its boxes replaced by meshes of the same footprint that respond "
-        "alike: a stone slab (frustum, 0.08 kg) and a trapezoidal beam (0.09 kg)",
+        "alike: a domino slab (rounded mesh, 0.12 kg) and a trapezoidal beam (0.09 kg)",
         [
             _place(slab, -0.15, 0.02, yaw_deg=90.0),
             _place(beam, 0.15, -0.02, yaw_deg=90.0, tilt_xyzw=_Y_UP_XYZW),

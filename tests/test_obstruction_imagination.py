@@ -194,13 +194,20 @@ def test_the_exported_scenarios_in_models_are_the_suite(tmp_path):
         )
 
 
-def test_a_solved_scene_is_remembered_and_recalled_for_a_similar_one(tmp_path):
-    from onboard.obstruction.ebtts import SceneRRVs, empty_memory, provider, root_action_stats
-    from onboard.obstruction.ebtts import scene_key as key_of
+@pytest.fixture(scope="module")
+def rrvs():
+    """Scene RRVs with the shipped recall model, shared so each object is probed once."""
+    from onboard.obstruction.ebtts import SceneRRVs
     from onboard.recall.model import load_model
+
+    return SceneRRVs(load_model(Path(__file__).resolve().parents[1] / "models"))
+
+
+def test_a_solved_scene_is_remembered_and_recalled_for_a_similar_one(tmp_path, rrvs):
+    from onboard.obstruction.ebtts import empty_memory, provider, root_action_stats
+    from onboard.obstruction.ebtts import scene_key as key_of
     from sim_hw.scenarios import scenario
 
-    rrvs = SceneRRVs(load_model(Path(__file__).resolve().parents[1] / "models"))
     memory = empty_memory(rrvs.model)
     one = scenario("one-box")
     tree: dict = {}
@@ -260,15 +267,51 @@ def test_bench_obstruction_reports_every_scenario_budget_and_algorithm():
         assert len(row["pushes"]) == row["solved"]
 
 
-def test_the_seed_experience_memory_loads_and_recalls_a_suite_scenario():
-    from onboard.obstruction.ebtts import SceneRRVs, scene_key
+def test_the_seed_experience_memory_loads_and_recalls_a_suite_scenario(rrvs):
+    from onboard.obstruction.ebtts import scene_key
     from onboard.obstruction.experience import ExperienceMemory
-    from onboard.recall.model import load_model
     from sim_hw.scenarios import scenario
 
     root = Path(__file__).resolve().parents[1] / "models"
     memory = ExperienceMemory.load(root / "experience.json")
     assert len(memory) >= 8
-    rrvs = SceneRRVs(load_model(root))
     best, q = memory.best_q(scene_key(scenario("rubble"), rrvs))
     assert best is not None and q > 0.9
+
+
+def test_a_remembered_plan_transfers_to_look_alike_objects(tmp_path, rrvs):
+    """The knowledge transfer of thesis §3.1: two-boxes solved once, its solution's
+    scenes remembered; lookalike (every object replaced by one that responds alike) is
+    then solved with a fraction of TTS's imagined pushes."""
+    from onboard.obstruction.ebtts import empty_memory, provider, remember_plan
+    from onboard.obstruction.experience import ExperienceMemory
+    from sim_hw.scenarios import scenario
+
+    memory = empty_memory(rrvs.model)
+    original = scenario("two-boxes")
+    tree: dict = {}
+    doc, _, _ = plan_scene(original, algo="tts", budget_s=None, iterations=120, seed=0, tree=tree)
+    assert doc["reaches_goal"]
+    kept = remember_plan(memory, original, tree, doc, rrvs, memory_id="two-boxes")
+    assert kept == [f"two-boxes#{k}" for k in range(len(doc["actions"]))]
+    for k, action in enumerate(doc["actions"]):  # each scene keeps the plan's move at 1
+        assert memory[f"two-boxes#{k}"].action_stats[action["name"]].mean_reward == 1.0
+    # Offering the same plan again retains nothing.
+    assert remember_plan(memory, original, tree, doc, rrvs, memory_id="again") == []
+    memory = ExperienceMemory.load(memory.save(tmp_path / "memory.json"))  # persists
+    lookalike = scenario("lookalike")
+    exp = provider(memory, lookalike, rrvs)
+    pushes = {}
+    for algo in ("tts", "ebtts"):
+        plan, _, _ = plan_scene(
+            lookalike,
+            algo=algo,
+            budget_s=None,
+            iterations=300,
+            seed=0,
+            experience=exp,
+            stop_on_goal=True,
+        )
+        assert plan["reaches_goal"], algo
+        pushes[algo] = plan["imagined_pushes"]
+    assert pushes["ebtts"] * 5 <= pushes["tts"], pushes

@@ -29,12 +29,16 @@ OTHER_PUZZLES = ("138742065", "182703645", "130456278", "136745082", "126734058"
 
 def golden_search(algorithm: str) -> dict:
     experience = None
-    if algorithm == "ebtts":
+    if algorithm.startswith("ebtts"):
         experience = PuzzleMemory(min_quality=0.5)  # loose, so the bias shows in the tree
         for text in OTHER_PUZZLES:  # other puzzles, solved before
             other = parse_state(text)
             experience.add_solution(other, optimal_moves(other))
-    config = SearchConfig(seed=2021, transpositions=algorithm != "uct")
+    config = SearchConfig(
+        seed=2021,
+        transpositions=algorithm != "uct",
+        guided_expansion=algorithm == "ebtts-guided",
+    )
     s = Search(EightPuzzle(START), config, experience=experience)
     out = s.run(Budget(iterations=200))
     assert out.stats.stopped_by == "iterations" and out.stats.reproducible
@@ -42,7 +46,7 @@ def golden_search(algorithm: str) -> dict:
     return s.export_tree()
 
 
-@pytest.mark.parametrize("algorithm", ["tts", "uct", "ebtts"])
+@pytest.mark.parametrize("algorithm", ["tts", "uct", "ebtts", "ebtts-guided"])
 def test_seeded_search_reproduces_the_stored_tree(algorithm):
     tree = golden_search(algorithm)
     path = DATA / f"planning_golden_{algorithm}_puzzle.json"

@@ -347,3 +347,41 @@ def test_a_fallback_run_does_not_change_the_other_runs_of_its_down_face(leaning_
     assert alone.shared_settle
     assert after_fallback.shared_settle == alone.shared_settle
     np.testing.assert_array_equal(after_fallback.samples, alone.samples)
+
+
+def test_a_base_orientation_probes_the_object_as_it_lies():
+    yaw90 = (0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4))
+    geoms = run_geometry(BRICK_HALF, ProtocolConfig(), base_orientation_xyzw=yaw90)
+    plain = run_geometry(BRICK_HALF[1::-1] + BRICK_HALF[2:], ProtocolConfig())
+    g0 = geoms[0]
+    assert np.allclose(g0.object_orientation_xyzw, yaw90)
+    # Lying turned by 90°, the brick presents the faces of a brick with x and y swapped.
+    for a, b in zip(geoms[:20], plain[:20], strict=True):
+        assert np.allclose(a.robot_xy_m, b.robot_xy_m) and a.face_width_m == pytest.approx(
+            b.face_width_m
+        )
+
+
+def test_probing_a_turned_box_as_it_lies_is_probing_the_box_it_looks_like():
+    from onboard.objects import box_spec
+
+    yaw90 = (0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4))
+    long_y = box_spec("long-y", (0.03, 0.12, 0.02))
+    long_x = box_spec("long-x", (0.12, 0.03, 0.02))
+    # Pushes from +x 40 % off centre either way: they turn the box and carry it off.
+    # (Centred pushes are left out: which way a box pushed dead centre drifts is a
+    # symmetry broken by rounding, in any frame.)
+    runs = [0, 4]
+    placed = run_protocol(long_y, runs=runs, base_orientation_xyzw=yaw90).samples_array()
+    own = run_protocol(long_y, runs=runs).samples_array()
+    twin = run_protocol(long_x, runs=runs).samples_array()
+
+    def outcome(samples):  # per run: where the object ends, and how far it turned
+        q = samples[:, :, 1, 6:10]
+        turned = 2.0 * np.arccos(np.abs(np.sum(q[:, -1] * q[:, 0], axis=-1)).clip(0.0, 1.0))
+        return samples[:, -1, 1, :2], turned
+
+    (p_twin, t_twin), (p_placed, t_placed), (p_own, _) = map(outcome, (twin, placed, own))
+    assert t_twin.min() > 0.5  # the pushes do turn the box
+    assert np.abs(p_placed - p_twin).max() < 0.02 and np.abs(t_placed - t_twin).max() < 0.05
+    assert np.abs(p_own - p_twin).max() > 0.05  # in its own frame it is another push

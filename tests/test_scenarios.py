@@ -230,6 +230,29 @@ def test_lookalike_responds_like_the_scenario_it_mirrors():
         assert np.allclose(ra.moved_m, rb.moved_m, atol=0.02), (ra.moved_m, rb.moved_m)
 
 
+def test_lookalike_objects_move_alike_under_every_first_push():
+    from onboard.obstruction.domain import ObstructionDomain
+    from onboard.obstruction.imagination import Imagination
+
+    def first_pushes(scene):
+        out = {}
+        with Imagination(scene) as im:
+            domain = ObstructionDomain(im)
+            s0 = domain.initial_state()
+            p0 = np.array(s0.positions_m)[:, :2]
+            for a in domain.actions(s0):
+                r = im.push(s0, a)
+                if r.reached:
+                    out[a.name] = np.array(r.state.positions_m)[:, :2] - p0
+        return out
+
+    for name, original in MIRRORS.items():
+        a, b = first_pushes(scenario(name)), first_pushes(scenario(original))
+        assert a.keys() == b.keys() and a
+        for k in a:
+            assert np.abs(a[k] - b[k]).max() < 0.01, (name, k, a[k], b[k])
+
+
 # --------------------------------------------------------------------------- formats
 
 

@@ -60,12 +60,11 @@ def run(args: argparse.Namespace) -> int:
     from onboard.obstruction.ebtts import (
         SceneRRVs,
         empty_memory,
-        path_memories,
         provider,
-        root_action_stats,
+        remember_plan,
         scene_key,
     )
-    from onboard.obstruction.plan import load_scene, plan_scene, replay_plan
+    from onboard.obstruction.plan import load_scene, plan_scene
     from onboard.recall.model import load_model
 
     sdir = Path(args.scenarios)
@@ -77,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     scenes = {n: load_scene(n, sdir) for n in names}
     rrvs = SceneRRVs(load_model(args.models))
     # Solve every scenario once with TTS to learn from (leave-one-out memories).
-    learnt: dict[str, list[tuple[Any, dict]]] = {}
+    learnt: dict[str, Any] = {}  # scenario → its own memory (its solution's scenes)
     if "ebtts" in algos:
         for n in tqdm(names, desc="memories", file=sys.stderr):
             tree: dict = {}
@@ -89,13 +88,10 @@ def run(args: argparse.Namespace) -> int:
                 tree=tree,
                 stop_on_goal=False,
             )
-            if not doc["reaches_goal"]:
-                continue
-            if args.memory == "path":
-                acts = replay_plan(scenes[n], doc)
-                learnt[n] = path_memories(scenes[n], tree, acts, rrvs)
-            else:
-                learnt[n] = [(scene_key(scenes[n], rrvs), root_action_stats(tree))]
+            own = empty_memory(rrvs.model)
+            remember_plan(own, scenes[n], tree, doc, rrvs, mode=args.memory, memory_id=n)
+            if len(own):
+                learnt[n] = own
     rows = []
     total = len(names) * len(budgets) * len(algos) * args.seeds
     bar = tqdm(total=total, desc="plans", file=sys.stderr)
@@ -107,13 +103,17 @@ def run(args: argparse.Namespace) -> int:
             scene_file.write_text(json.dumps(scene.to_dict()))
             memory = empty_memory(rrvs.model)
             recalled_from = []
-            for other, entries in learnt.items():
+            for other, own in learnt.items():
                 if other == n:
                     continue
-                for k, (key, stats) in enumerate(entries):
-                    if memory.add_solved(key, stats, memory_id=f"{other}#{k}"):
-                        recalled_from.append(f"{other}#{k}")
+                for m in own.memories:
+                    if memory.add_solved(m.key, m.action_stats, memory_id=m.memory_id):
+                        recalled_from.append(m.memory_id)
             exp = provider(memory, scene, rrvs) if "ebtts" in algos else None
+            root_recall = None
+            if exp is not None and len(memory):
+                best, q = memory.best_q(scene_key(scene, rrvs))
+                root_recall = {"memory_id": best, "q": round(float(q), 3)}
             for budget in budgets:
                 for algo in algos:
                     solved, pushes, executed = 0, [], []
@@ -147,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
                             "executed_utility": executed,
                             "executed_passable": sum(u >= 1.0 for u in executed),
                             "memories": recalled_from if algo == "ebtts" else [],
+                            "root_recall": root_recall if algo == "ebtts" else None,
                         }
                     )
     bar.close()
@@ -186,8 +187,13 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "median_pushes_to_first_solution": _median(pushes),
             "executed_passable": f"{sum(u >= 1 for u in ex)}/{len(ex)}",
         }
-    # EBTTS against TTS, per (scenario, budget) where both solved.
-    ratios = []
+    # EBTTS against TTS, per (scenario, budget) where both solved, split by whether the
+    # scene had a relevant memory: one it would not be retained beside (q ≥ the
+    # retention threshold), i.e. a memory of this very problem up to look-alikes.
+    from onboard.obstruction.experience import DEFAULT_RETENTION_Q
+
+    groups: dict[str, list[float]] = {"relevant": [], "other": []}
+    cases = []
     for r in rows:
         if r["algo"] != "ebtts" or not r["pushes"]:
             continue
@@ -202,9 +208,26 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             ),
             None,
         )
-        if t is not None:
-            ratios.append(statistics.median(r["pushes"]) / statistics.median(t["pushes"]))
-    out["ebtts_over_tts_pushes_median_ratio"] = _median(ratios)
+        if t is None:
+            continue
+        ratio = statistics.median(r["pushes"]) / statistics.median(t["pushes"])
+        q = (r.get("root_recall") or {}).get("q", 0.0)
+        group = "relevant" if q >= DEFAULT_RETENTION_Q else "other"
+        groups[group].append(ratio)
+        cases.append(
+            {
+                "scenario": r["scenario"],
+                "budget_s": r["budget_s"],
+                "group": group,
+                "root_q": q,
+                "ratio": ratio,
+            }
+        )
+    out["ebtts_over_tts_pushes_median_ratio"] = _median(groups["relevant"] + groups["other"])
+    out["relevant_memory_q"] = DEFAULT_RETENTION_Q
+    out["ebtts_over_tts_with_relevant_memory"] = _median(groups["relevant"])
+    out["ebtts_over_tts_without_relevant_memory"] = _median(groups["other"])
+    out["ebtts_over_tts_cases"] = cases
     return out
 
 

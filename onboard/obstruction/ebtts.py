@@ -1,9 +1,8 @@
 """EBTTS for obstructions: the glue between the recall model, scenes and the planner.
 
-* :class:`SceneRRVs` gives every object of a scene its reduced response vector: from the
-  object memory when the object is known (by catalogue id), otherwise by probing it in
-  the imagination with a reduced protocol (:mod:`onboard.recall.novel`, ``quick`` by
-  default: 4 runs, ≈ 0.5 s per object), cached per object.
+* :class:`SceneRRVs` gives every object of a scene its reduced response vector, probed
+  in the imagination as the object lies (:mod:`onboard.recall.novel`, the ``face``
+  protocol by default: 20 runs, ≈ 2.3 s per object), cached per object.
 * :func:`provider` builds the planner's experience provider
   (:class:`onboard.obstruction.experience.ObstructionExperience`) for a scene: a search
   state becomes a :class:`~onboard.obstruction.scene.SceneKey` of the objects where the
@@ -20,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from onboard.obstruction.experience import ExperienceMemory, ObstructionExperience
+from onboard.obstruction.experience import ExperienceMemory, Memory, ObstructionExperience
 from onboard.obstruction.imagination import ImaginedState
 from onboard.obstruction.scene import LoopClosureMatcher, SceneKey, SceneMetric, SceneObject
 from onboard.obstruction.world import ObstructionScene
@@ -31,40 +30,63 @@ __all__ = [
     "node_action_stats",
     "path_memories",
     "provider",
+    "remember_plan",
     "root_action_stats",
     "scene_key",
 ]
 
 
 class SceneRRVs:
-    """RRVs of scene objects: remembered, or probed in the imagination once."""
+    """RRVs of scene objects as they lie, probed in the imagination once per object.
 
-    def __init__(self, model: RecallModel, *, protocol: str = "quick") -> None:
+    A scene object is described by how it responds to pushes *in the pose it is found
+    in*: the object is probed with the reduced protocol (``face``: the 20 runs of one
+    down face, ≈ 2.3 s per object; ``quick``: its 4 centred runs, ≈ 0.5 s) standing as
+    it stands in the scene, pushed from the arena's ±x and ±y sides
+    (:func:`onboard.protocol.run_geometry` with a base orientation), and projected on
+    the recall model's basis by least squares on those runs' entries. The pushes a
+    scene's actions make are exactly these, so two objects that move alike under them
+    get close RRVs whatever their shapes, frames or catalogue entries. (Probing in the
+    object's own frame instead, or taking a known object's whole-protocol RRV, mixes in
+    its response on faces it is not lying on: measured on the suite's look-alike pair,
+    two-boxes ↔ lookalike scores q = 0.37 with 4 runs in the object frame and 0.50
+    with all 120, against 0.58 with 4 and 0.71 with 20 runs as they lie.)
+    Cached per object shape and resting orientation.
+    """
+
+    def __init__(self, model: RecallModel, *, protocol: str = "face") -> None:
         self.model = model
         self.protocol = protocol
-        self._known = {oid: i for i, oid in enumerate(model.object_ids)}
-        self._cache: dict[str, np.ndarray] = {}
+        self._cache: dict[tuple[str, tuple[float, ...]], np.ndarray] = {}
         self.probed: list[str] = []
 
-    def rrv(self, spec: Any) -> np.ndarray:
-        i = self._known.get(spec.object_id)
-        if i is not None:
-            return self.model.rrvs[i]
-        key = spec.digest()
+    def rrv(self, placed: Any) -> np.ndarray:
+        """The RRV of a :class:`~onboard.obstruction.world.PlacedObject` as it lies."""
+        q = tuple(round(float(v), 3) for v in placed.orientation_xyzw)
+        key = (placed.spec.digest(), q)
         if key not in self._cache:
             from onboard.recall.novel import novel_rrv
 
-            self._cache[key] = novel_rrv(spec, self.model, protocol=self.protocol, k=1).rrv
-            self.probed.append(spec.object_id)
+            self._cache[key] = novel_rrv(
+                placed.spec,
+                self.model,
+                protocol=self.protocol,
+                k=1,
+                orientation_xyzw=placed.orientation_xyzw,
+            ).rrv
+            self.probed.append(placed.spec.object_id)
         return self._cache[key]
 
 
 def scene_objects(
     scene: ObstructionScene, rrvs: SceneRRVs, state: ImaginedState | None = None
 ) -> list[SceneObject]:
+    """The scene's objects for its key: each object's RRV as it lies in the *initial*
+    scene, at its position in ``state`` (a push moves an object, it does not change
+    what it is)."""
     positions = [o.position_m for o in scene.objects] if state is None else state.positions_m
     return [
-        SceneObject(o.spec.object_id, rrvs.rrv(o.spec), (float(p[0]), float(p[1])))
+        SceneObject(o.spec.object_id, rrvs.rrv(o), (float(p[0]), float(p[1])))
         for o, p in zip(scene.objects, positions, strict=True)
     ]
 
@@ -77,8 +99,8 @@ def provider(
     memory: ExperienceMemory, scene: ObstructionScene, rrvs: SceneRRVs
 ) -> ObstructionExperience:
     """The experience provider for planning ``scene`` with ``memory``."""
-    for o in scene.objects:  # probe unknown objects now, not in the middle of the search
-        rrvs.rrv(o.spec)
+    for o in scene.objects:  # probe the objects now, not in the middle of the search
+        rrvs.rrv(o)
     return ObstructionExperience(
         memory,
         LoopClosureMatcher(metric=memory.metric),
@@ -114,7 +136,9 @@ def path_memories(
 
     The thesis remembers a solved scene; its bias then helps only the first push, since
     the scene changes with every push. Remembering the plan's intermediate scenes too
-    gives the deeper nodes of a later search something to recall.
+    gives the deeper nodes of a later search something to recall. At each of them the
+    plan's own move is stored with mean reward 1 (it reaches a goal) and the node's
+    total visits; the other moves keep what the search measured.
     """
     from onboard.obstruction.imagination import Imagination
 
@@ -125,8 +149,12 @@ def path_memories(
         state = im.initial_state()
         for a in actions:
             stats = node_action_stats(tree, node["id"])
-            if stats:
-                out.append((scene_key(scene, rrvs, state), stats))
+            # The plan's move from here is known to lead to a goal: it is remembered at
+            # the goal's reward, 1, with the confidence of all the node's visits,
+            # whatever the mean of the simulations through it was.
+            visits = max(1, sum(v for v, _ in stats.values()))
+            stats[a.name] = (visits, 1.0)
+            out.append((scene_key(scene, rrvs, state), stats))
             edge = next((e for e in node["edges"] if e["action"] == a.name), None)
             if edge is None or edge["child"] is None or edge["child"] not in nodes:
                 break
@@ -137,3 +165,48 @@ def path_memories(
 
 def empty_memory(model: RecallModel) -> ExperienceMemory:
     return ExperienceMemory(SceneMetric.from_model(model))
+
+
+REMEMBER_MODES = ("path", "root")
+
+
+def remember_plan(
+    memory: ExperienceMemory,
+    scene: ObstructionScene,
+    tree: dict[str, Any],
+    plan: dict[str, Any],
+    rrvs: SceneRRVs,
+    *,
+    mode: str = "path",
+    memory_id: str | None = None,
+) -> list[str]:
+    """Offer a solved plan's scenes to ``memory``; the ids of the memories retained.
+
+    ``path`` (the default) offers every scene along the plan (:func:`path_memories`);
+    ``root`` only the solved scene with its root statistics, as the thesis. Each scene
+    is retained when it differs enough from the memories held before (the retention
+    rule, :meth:`ExperienceMemory.retains`). With ``memory_id``, the k-th scene offered
+    is named ``{memory_id}#{k}``.
+    """
+    from onboard.obstruction.plan import replay_plan
+
+    if mode not in REMEMBER_MODES:
+        raise ValueError(f"remember mode must be one of {REMEMBER_MODES}, got {mode!r}")
+    if not plan.get("reaches_goal"):
+        return []
+    if mode == "path":
+        entries = path_memories(scene, tree, replay_plan(scene, plan), rrvs)
+    else:
+        entries = [(scene_key(scene, rrvs), root_action_stats(tree))]
+    # Each scene is judged against the memories held before this plan, not against the
+    # plan's other scenes: a push that moves one object of five leaves a scene within
+    # the retention threshold of the one before, yet the next move differs.
+    retained = [memory.retains(key) for key, _ in entries]
+    kept = []
+    for k, ((key, stats), keep) in enumerate(zip(entries, retained, strict=True)):
+        if not keep:
+            continue
+        mid = memory.new_id() if memory_id is None else f"{memory_id}#{k}"
+        memory.add(Memory(mid, key, dict(stats)))
+        kept.append(mid)
+    return kept

@@ -207,18 +207,25 @@ class ExperienceMemory:
     ) -> bool:
         """Retain a solved scene as a new memory iff its best q against every held memory
         is below ``threshold``; True when it was retained."""
+        if not self.retains(scene_key, threshold=threshold):
+            return False
+        self.add(Memory(memory_id or self.new_id(), scene_key, dict(action_stats)))
+        return True
+
+    def retains(self, scene_key: SceneKey, *, threshold: float = DEFAULT_RETENTION_Q) -> bool:
+        """Whether a solved scene is different enough to be retained: its best q against
+        every held memory is below ``threshold`` (always, with no memories)."""
         if not 0.0 <= threshold <= 1.0:
             raise ValueError(f"retention threshold must be in [0, 1], got {threshold!r}")
         _, q = self.best_q(scene_key)
-        if self._memories and q >= threshold:
-            return False
-        if memory_id is None:
-            k = len(self._memories)
-            while f"m{k:05d}" in self._by_id:
-                k += 1
-            memory_id = f"m{k:05d}"
-        self.add(Memory(memory_id, scene_key, dict(action_stats)))
-        return True
+        return not self._memories or q < threshold
+
+    def new_id(self) -> str:
+        """An unused memory id, ``m00000`` style."""
+        k = len(self._memories)
+        while f"m{k:05d}" in self._by_id:
+            k += 1
+        return f"m{k:05d}"
 
     # -- persistence ------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:

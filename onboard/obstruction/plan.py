@@ -80,7 +80,11 @@ def plan_scene(
     if budget_s is None and iterations is None:
         raise ConfigError("no budget", subject="budget", hint="give --budget-s or --iterations")
     config = SearchConfig(
-        transpositions=algo != "uct", horizon=0, seed=seed, stop_on_goal=stop_on_goal
+        transpositions=algo != "uct",
+        horizon=0,
+        seed=seed,
+        stop_on_goal=stop_on_goal,
+        guided_expansion=True,  # acts only at recalled nodes, so only in EBTTS
     )
     t0 = time.perf_counter()
     with Imagination(scene) as im:

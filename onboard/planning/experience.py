@@ -36,6 +36,12 @@ class Recall:
             if not (math.isfinite(score) and 0.0 <= score <= 1.0):
                 raise ValueError(f"recalled score of {name!r} must be in [0, 1], got {score!r}")
 
+    @property
+    def value(self) -> float:
+        """The best remembered move's score, max e(i, m) (0 without scores): what the
+        memory says a state like this one is worth."""
+        return max(self.scores.values(), default=0.0)
+
     def bias(self, action_name: str) -> float:
         """q(s, m) · e(i, m) for the move named ``action_name`` (0 if m has no score)."""
         return self.quality * self.scores.get(action_name, 0.0)

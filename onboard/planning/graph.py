@@ -77,6 +77,7 @@ class Node:
         "parent",
         "parent_edge",
         "recall",
+        "recalled",
         "resources",
         "reward",
         "s",
@@ -110,6 +111,7 @@ class Node:
         self.edges: list[Edge] | None = None  # None until first expanded
         self.untried: list[Edge] = []  # expansion stack: the last one is tried next
         self.recall: Recall | None = None
+        self.recalled = False  # whether the experience provider was asked (once per node)
         self.n = 0  # simulations through this node (its own + its live subtrees')
         self.s = 0.0  # sum of their rewards
         self.n_self = 0  # simulations that started at this node

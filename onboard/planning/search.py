@@ -65,6 +65,28 @@ Beyond the thesis
   most solutions and keeps rollouts cheap (docs/planning.md has horizons 3 and 10).
 - Rollout score ``best`` (highest reward along the rollout) is an option; selection
   normalises values by default (``selection.py``).
+- *Recall-guided expansion* (``SearchConfig.guided_expansion``, EBTTS only): plain UCT
+  tries every untried action of a node before revisiting any child (an unvisited child
+  has UCT = ∞), so a memory can only reorder a node's expansions, never skip them: with
+  b actions, the second push of a two-push plan comes after at least b first pushes.
+  With guided expansion, at a node whose recall has quality q > 0, the most promising
+  untried action competes with the visited children instead, scored as if it had been
+  tried q times and found worth the node's own reward r(node) — the value of leaving
+  the state as it is (first-play urgency at the parent's value, as in Leela Zero and
+  KataGo, weighted by the memory's quality):
+
+      urgency = r(node) + C · sqrt(ln N / q) + R · q · e(i, m)
+
+  where r(node) is the node's own value. That value, and what a simulation from the
+  node scores before any rollout step, is raised to what the node's memory promises,
+  max(reward, q · max_i e(i, m)): a memory that found a goal one move on from a scene
+  like this one vouches for it even where its utility dipped (clearing two boxes may
+  first close the gap more). A remembered move that made things worse and leads to no
+  remembered scene then loses to the untried ones; one that leads on is followed.
+
+  A perfect memory (q = 1) lets the search follow the remembered move into its
+  successor before trying the others; as q → 0 the urgency → ∞ and the node expands
+  exactly as without a memory. Nodes without a recall are unaffected.
 
 Determinism: the only randomness is one ``random.Random(seed)``; nothing iterates over a
 hash-ordered container; time is read only to stop on a deadline. A seeded search stopped
@@ -81,11 +103,11 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Generic, Literal, TypeVar
 
 from onboard.planning.domain import Domain, Transition, check_transition, normalised_reward
-from onboard.planning.experience import ExperienceProvider
+from onboard.planning.experience import ExperienceProvider, Recall
 from onboard.planning.graph import RECHECKABLE, Edge, EdgeStatus, Node, check_invariants
 from onboard.planning.graph import export_tree as _export_tree
 from onboard.planning.results import Plan, SearchOutput, SearchStats, TracePoint
-from onboard.planning.selection import MinMax, select_child
+from onboard.planning.selection import MinMax, select_child, select_scored
 
 __all__ = ["Budget", "Search", "SearchConfig", "TransplantRecord", "search"]
 
@@ -108,6 +130,7 @@ class SearchConfig:
     rollout_score: Literal["final", "best"] = "final"
     normalize_values: bool = True  # rescale means by the reward range seen (selection.py)
     stop_on_goal: bool = False  # stop at the first goal instead of improving the plan
+    guided_expansion: bool = False  # recall-guided expansion (see "Beyond the thesis")
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -278,10 +301,19 @@ class Search(Generic[S, A]):
             if node.edges is None:
                 self._open(node)
             if node.untried:
-                child = self._expand(node)
-                if child is not None:
-                    node = child
-                    break
+                urgency = self._untried_urgency(node)
+                edge, score = (
+                    (None, -math.inf)
+                    if urgency == math.inf
+                    else select_scored(node, exploration, self.rng, self.minmax)
+                )
+                if edge is None or urgency >= score:
+                    child = self._expand(node)
+                    if child is not None:
+                        node = child
+                        break
+                    continue
+                node = edge.child  # type: ignore[assignment]
                 continue
             edge = select_child(node, exploration, self.rng, self.minmax)
             if edge is None:
@@ -341,10 +373,7 @@ class Search(Generic[S, A]):
     def _open(self, node: Node) -> None:
         """Create the node's edges, recall its memory and order its untried actions."""
         domain = self.domain
-        recall = None
-        if self.experience is not None:
-            recall = self.experience.recall(node.state, node.key)
-        node.recall = recall
+        recall = self._recall(node)
         weight = self.config.recall_weight
         edges = []
         for action in domain.actions(node.state):
@@ -356,6 +385,39 @@ class Search(Generic[S, A]):
         keyed = [(edge.bias, rng.random(), i) for i, edge in enumerate(edges)]
         keyed.sort()
         node.untried = [edges[i] for _, _, i in keyed]  # pop() takes the most promising
+
+    def _recall(self, node: Node) -> Recall | None:
+        """The node's memory, asked of the experience provider once per node."""
+        if not node.recalled:
+            node.recalled = True
+            if self.experience is not None:
+                node.recall = self.experience.recall(node.state, node.key)
+        return node.recall
+
+    def _own_value(self, node: Node) -> float:
+        """What a simulation from ``node`` scores before any rollout step: its reward,
+        raised with recall guidance to what its memory promises, q · max e(i, m)."""
+        reward = node.reward
+        if node.goal or not self.config.guided_expansion:
+            return reward
+        recall = self._recall(node)
+        if recall is None:
+            return reward
+        promised = recall.quality * recall.value
+        return promised if promised > reward else reward
+
+    def _untried_urgency(self, node: Node) -> float:
+        """The score the next untried action competes with (∞: expand it now)."""
+        recall = node.recall
+        if not self.config.guided_expansion or recall is None or recall.quality <= 0.0:
+            return math.inf
+        if node.n <= 0:
+            return math.inf
+        value = self._own_value(node)  # the value of leaving the state as it is
+        if self.minmax is not None:
+            value = self.minmax.scale(value)
+        explore = self.config.exploration * math.sqrt(math.log(node.n) / recall.quality)
+        return value + explore + node.untried[-1].bias
 
     def _invalidate(self, edge: Edge, status: EdgeStatus) -> None:
         edge.status = status
@@ -519,7 +581,7 @@ class Search(Generic[S, A]):
         best_score = cfg.rollout_score == "best"
         state = node.state
         resources = node.resources
-        score = node.reward
+        score = self._own_value(node)
         goal = False
         taken: list[Any] = []
         counters = self.counters

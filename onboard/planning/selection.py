@@ -27,7 +27,7 @@ from collections.abc import Sequence
 
 from onboard.planning.graph import Edge, EdgeStatus, Node
 
-__all__ = ["MinMax", "select_child", "uct"]
+__all__ = ["MinMax", "select_child", "select_scored", "uct"]
 
 
 class MinMax:
@@ -66,6 +66,16 @@ def select_child(
 
     Ties are broken uniformly with ``rng``; None when every child is exhausted.
     """
+    return select_scored(node, exploration, rng, minmax)[0]
+
+
+def select_scored(
+    node: Node,
+    exploration: float,
+    rng: random.Random,
+    minmax: MinMax | None,
+) -> tuple[Edge | None, float]:
+    """:func:`select_child` and the chosen child's score (−∞ without one)."""
     edges: Sequence[Edge] = node.edges or ()
     log_n = math.log(node.n) if node.n > 0 else 0.0
     best_score = -math.inf
@@ -86,7 +96,7 @@ def select_child(
         elif score == best_score:
             best.append(edge)
     if not best:
-        return None
+        return None, best_score
     if len(best) == 1:
-        return best[0]
-    return best[rng.randrange(len(best))]
+        return best[0], best_score
+    return best[rng.randrange(len(best))], best_score

@@ -70,12 +70,16 @@ def novel_rrv(
     protocol: str = "full",
     k: int = 5,
     config: ProtocolConfig | None = None,
+    orientation_xyzw: tuple[float, float, float, float] | None = None,
 ) -> NovelRRV:
-    """Probe ``spec`` in the imagination and recall its k nearest known objects."""
+    """Probe ``spec`` in the imagination and recall its k nearest known objects.
+
+    With ``orientation_xyzw`` the object is probed as it lies in that orientation
+    (:func:`onboard.protocol.run_geometry`), not in its own frame."""
     cfg = config or ProtocolConfig()
     runs = protocol_runs(protocol, cfg)
     t0 = time.perf_counter()
-    result = run_protocol(spec, cfg, runs=runs)
+    result = run_protocol(spec, cfg, runs=runs, base_orientation_xyzw=orientation_xyzw)
     sim_s = time.perf_counter() - t0
     samples = result.samples_array()
     feats = run_features(
