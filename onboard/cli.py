@@ -154,6 +154,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             f"{len(doc['actions'])} pushes, {doc['imagined_pushes']} imagined in "
             f"{doc['wall_s']:.1f} s"
         )
+        st = doc["stats"]
+        if st["first_solution_iteration"] is not None:
+            print(
+                f"  first solution at iteration {st['first_solution_iteration']} "
+                f"({st['first_solution_s']:.2f} s)"
+            )
         for a in doc["actions"]:
             print(
                 f"  push {a['object_id']} dir {a['direction']} offset {a['offset']:+.1f} "

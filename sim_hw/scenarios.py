@@ -34,7 +34,7 @@ scene moves them alike (within 1 cm, tested), so a planner that remembers
 the first box: it matched on the reference pushes but a centred push moved it 2.2 cm
 further than the box, enough that two-boxes' remembered plan failed on it; a scene
 whose objects do not respond alike is not a transfer case, so the slab is now a
-domino, whose rounded mesh responds like the box.)
+domino: a mesh, but box-shaped, so of the pair only the beam differs in shape.)
 
 Masses follow the dataset's density (200 kg/m³). The heavy box (20 × 20 × 13 cm,
 1.04 kg) needs 0.5 · 1.04 kg · 9.81 m/s² = 5.1 N to slide. Measured in PyBullet: an
@@ -291,7 +291,7 @@ def _lookalike() -> ObstructionScene:
     return _scene(
         "lookalike",
         "two-boxes with its boxes replaced by meshes of the same footprint that respond "
-        "alike: a domino slab (rounded mesh, 0.12 kg) and a trapezoidal beam (0.09 kg)",
+        "alike: a domino (a box-shaped mesh, 0.12 kg) and a trapezoidal beam (0.09 kg)",
         [
             _place(slab, -0.15, 0.02, yaw_deg=90.0),
             _place(beam, 0.15, -0.02, yaw_deg=90.0, tilt_xyzw=_Y_UP_XYZW),

@@ -315,3 +315,36 @@ def test_a_remembered_plan_transfers_to_look_alike_objects(tmp_path, rrvs):
         assert plan["reaches_goal"], algo
         pushes[algo] = plan["imagined_pushes"]
     assert pushes["ebtts"] * 5 <= pushes["tts"], pushes
+
+
+def test_the_benchmark_table_shows_every_algorithm_and_what_ebtts_recalled():
+    from onboard.bench.obstruction import markdown_table
+
+    def row(algo, solved, pushes, recall=None):
+        return {
+            "scenario": "two-boxes",
+            "budget_s": 2.0,
+            "algo": algo,
+            "seeds": 3,
+            "solved": solved,
+            "median_pushes_to_first_solution": pushes,
+            "executed_utility": [1.2] * solved,
+            "executed_passable": solved,
+            "root_recall": recall,
+        }
+
+    doc = {
+        "min_recall_q": 0.6,
+        "rows": [
+            row("uct", 0, None),
+            row("tts", 3, 21),
+            row("ebtts", 3, 4, {"memory_id": "lookalike#0", "q": 0.995}),
+        ],
+    }
+    lines = markdown_table(doc).splitlines()
+    assert lines[0].startswith("| scenario | budget | UCT solved")
+    assert lines[2] == (
+        "| two-boxes | 2 s | 0/3 · — | 3/3 · 21 | 3/3 · 4 | 0/0 · 3/3 · 3/3 | lookalike#0 (0.99) |"
+    )
+    doc["rows"][2]["root_recall"]["q"] = 0.5
+    assert markdown_table(doc).splitlines()[2].endswith("(0.50, below: none) |")

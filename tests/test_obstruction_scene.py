@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from onboard.errors import OnboardError
 from onboard.obstruction.experience import (
+    DEFAULT_RECALL_Q,
     DEFAULT_RETENTION_Q,
     ActionStat,
     ExperienceFileError,
@@ -378,3 +379,21 @@ def test_bench_scenes_runs_small(capsys):
     assert set(doc["kinds"]) >= {"jitter", "extra", "removed", "lookalike_all", "unrelated"}
     assert doc["kinds"]["jitter"]["methods"]["saccade"]["top1_accuracy"] >= 0.5
     assert doc["retention"]["distinct_kept"] >= 10
+
+
+def test_a_memory_below_the_recall_quality_is_not_recalled():
+    rng = np.random.default_rng(13)
+    objs, xy = random_scene(rng, 4)
+    held = scene(objs, xy)
+    memory = ExperienceMemory(METRIC, [Memory("held", held, {"o0:d0:x+0.0:t2": (4, 0.9)})])
+    half = scene(objs[:2], xy[:2])  # half of the held scene: q = 2·2/(2 + 4) = 2/3
+    q = match_scenes(half, held, METRIC).q
+    assert q == pytest.approx(2 / 3, abs=0.01)
+    for min_q, recalled in ((0.0, True), (DEFAULT_RECALL_Q, True), (0.7, False)):
+        provider = ObstructionExperience(
+            memory, LoopClosureMatcher(metric=METRIC), lambda s: s.objects(), min_quality=min_q
+        )
+        r = provider.recall(half, "k")
+        assert (r is not None) == recalled, min_q
+    with pytest.raises(ValueError, match="min_quality"):
+        ObstructionExperience(memory, LoopClosureMatcher(metric=METRIC), list, min_quality=1.5)

@@ -52,8 +52,63 @@ def _execute(scene_file: Path, plan: dict[str, Any], tmp: Path) -> float | None:
     return float(json.loads(r.stdout)["achieved_utility"])
 
 
+def markdown_table(doc: dict[str, Any]) -> str:
+    """The benchmark document as README's Markdown table: per scenario and budget, each
+    algorithm's solved seeds and median pushes to the first solution, the executed
+    plans reaching utility ≥ 1, and the memory EBTTS recalled for the scene (q)."""
+    rows = doc["rows"]
+    algos = [a for a in ("uct", "tts", "ebtts") if any(r["algo"] == a for r in rows)]
+    cells: dict[tuple[str, float], dict[str, dict[str, Any]]] = {}
+    for r in rows:
+        cells.setdefault((r["scenario"], r["budget_s"]), {})[r["algo"]] = r
+    head = ["scenario", "budget"] + [f"{a.upper()} solved · pushes" for a in algos]
+    head += [f"executed ≥ 1 ({'/'.join(a.upper() for a in algos)})", "EBTTS recalls (q)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for (scenario, budget), by in cells.items():
+        row = [scenario, f"{budget:g} s"]
+        for a in algos:
+            r = by.get(a)
+            m = None if r is None else r["median_pushes_to_first_solution"]
+            row.append(
+                "—"
+                if r is None
+                else f"{r['solved']}/{r['seeds']} · " + ("—" if m is None else f"{m:.0f}")
+            )
+        row.append(
+            " · ".join(
+                f"{by[a]['executed_passable']}/{len(by[a]['executed_utility'])}"
+                for a in algos
+                if a in by
+            )
+        )
+        rr = (by.get("ebtts") or {}).get("root_recall")
+        if not rr or rr["memory_id"] is None:
+            row.append("—")
+        else:
+            below = rr["q"] < doc.get("min_recall_q", 0.0)
+            row.append(f"{rr['memory_id']} ({rr['q']:.2f}{', below: none' if below else ''})")
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
+
+    if args.markdown_from:
+        src = Path(args.markdown_from)
+        try:
+            saved = json.loads(src.read_text())
+            table = markdown_table(saved)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            from onboard.errors import ConfigError
+
+            raise ConfigError(
+                f"not a bench obstruction document ({exc!r})",
+                subject=str(src),
+                hint="write one with `onboard bench obstruction --json > FILE`",
+            ) from None
+        print(table)
+        return 0
 
     from onboard.cli import emit_json
     from onboard.errors import ConfigError
@@ -72,6 +127,12 @@ def run(args: argparse.Namespace) -> int:
     if not names:
         raise ConfigError("no scenarios", subject=str(sdir), hint="sim-hw scenarios --export DIR")
     budgets = [float(b) for b in args.budgets.split(",")]
+    if not 0.0 <= args.min_recall_q <= 1.0:
+        raise ConfigError(
+            f"--min-recall-q must be in [0, 1], got {args.min_recall_q}",
+            subject="--min-recall-q",
+            hint="0 recalls every memory, 1 only exact ones",
+        )
     algos = args.algos.split(",")
     scenes = {n: load_scene(n, sdir) for n in names}
     rrvs = SceneRRVs(load_model(args.models))
@@ -109,7 +170,11 @@ def run(args: argparse.Namespace) -> int:
                 for m in own.memories:
                     if memory.add_solved(m.key, m.action_stats, memory_id=m.memory_id):
                         recalled_from.append(m.memory_id)
-            exp = provider(memory, scene, rrvs) if "ebtts" in algos else None
+            exp = (
+                provider(memory, scene, rrvs, min_quality=args.min_recall_q)
+                if "ebtts" in algos
+                else None
+            )
             root_recall = None
             if exp is not None and len(memory):
                 best, q = memory.best_q(scene_key(scene, rrvs))
@@ -154,6 +219,7 @@ def run(args: argparse.Namespace) -> int:
     doc = {
         "benchmark": "obstruction",
         "memory": args.memory,
+        "min_recall_q": args.min_recall_q,
         "rows": rows,
         "summary": _summary(rows),
     }
@@ -210,7 +276,8 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         )
         if t is None:
             continue
-        ratio = statistics.median(r["pushes"]) / statistics.median(t["pushes"])
+        tts_pushes = statistics.median(t["pushes"])
+        ratio = statistics.median(r["pushes"]) / tts_pushes
         q = (r.get("root_recall") or {}).get("q", 0.0)
         group = "relevant" if q >= DEFAULT_RETENTION_Q else "other"
         groups[group].append(ratio)
@@ -220,6 +287,7 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
                 "budget_s": r["budget_s"],
                 "group": group,
                 "root_q": q,
+                "tts_pushes": tts_pushes,
                 "ratio": ratio,
             }
         )
@@ -227,11 +295,17 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out["relevant_memory_q"] = DEFAULT_RETENTION_Q
     out["ebtts_over_tts_with_relevant_memory"] = _median(groups["relevant"])
     out["ebtts_over_tts_without_relevant_memory"] = _median(groups["other"])
+    # A fifth of TTS's pushes is only possible where TTS needs at least 5.
+    out["ebtts_over_tts_with_relevant_memory_where_tts_needs_5_or_more"] = _median(
+        [c["ratio"] for c in cases if c["group"] == "relevant" and c["tts_pushes"] >= 5]
+    )
     out["ebtts_over_tts_cases"] = cases
     return out
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from onboard.obstruction.experience import DEFAULT_RECALL_Q
+
     p = subparsers.add_parser(
         "obstruction",
         help="UCT, TTS and EBTTS on the scenario suite, executed in the emulated world (json)",
@@ -258,6 +332,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="remember every scene along each solution (path, default) or only "
         "the solved scene with its root statistics (root, as the thesis)",
     )
+    p.add_argument(
+        "--min-recall-q",
+        type=float,
+        default=DEFAULT_RECALL_Q,
+        metavar="Q",
+        help=f"recall a memory only from this q on (default {DEFAULT_RECALL_Q}; 0: "
+        "weigh every memory by q, as the thesis)",
+    )
     p.add_argument("--models", default="models", metavar="DIR")
     p.add_argument(
         "--no-execute",
@@ -266,4 +348,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="skip executing the plans in the emulated world",
     )
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    p.add_argument(
+        "--markdown-from",
+        default=None,
+        metavar="FILE",
+        help="print the README table of a saved --json document instead of running",
+    )
     p.set_defaults(func=run)

@@ -19,7 +19,12 @@ from typing import Any
 
 import numpy as np
 
-from onboard.obstruction.experience import ExperienceMemory, Memory, ObstructionExperience
+from onboard.obstruction.experience import (
+    DEFAULT_RECALL_Q,
+    ExperienceMemory,
+    Memory,
+    ObstructionExperience,
+)
 from onboard.obstruction.imagination import ImaginedState
 from onboard.obstruction.scene import LoopClosureMatcher, SceneKey, SceneMetric, SceneObject
 from onboard.obstruction.world import ObstructionScene
@@ -96,15 +101,21 @@ def scene_key(scene: ObstructionScene, rrvs: SceneRRVs, state: ImaginedState | N
 
 
 def provider(
-    memory: ExperienceMemory, scene: ObstructionScene, rrvs: SceneRRVs
+    memory: ExperienceMemory,
+    scene: ObstructionScene,
+    rrvs: SceneRRVs,
+    *,
+    min_quality: float = DEFAULT_RECALL_Q,
 ) -> ObstructionExperience:
-    """The experience provider for planning ``scene`` with ``memory``."""
+    """The experience provider for planning ``scene`` with ``memory``: memories whose
+    q reaches ``min_quality`` are recalled."""
     for o in scene.objects:  # probe the objects now, not in the middle of the search
         rrvs.rrv(o)
     return ObstructionExperience(
         memory,
         LoopClosureMatcher(metric=memory.metric),
         lambda state: scene_objects(scene, rrvs, state),
+        min_quality=min_quality,
     )
 
 

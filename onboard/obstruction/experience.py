@@ -39,6 +39,16 @@ the agent's memory" — the thesis leaves how open.
   counts half), so that a lucky single rollout does not bias the search as much as a
   well-explored good move. Answers are cached per state key (LRU) and dropped when the
   memory changes.
+
+  A memory is recalled only when its q reaches ``min_quality``,
+  :data:`DEFAULT_RECALL_Q` = 0.6 (beyond the thesis, which weighs every memory by q; the
+  puzzle memory has the same rule). Below it the scene counts as new and the search is
+  exactly TTS. The value lies between the best match of unrelated scenes (median 0.40
+  against 200 memories, ``onboard bench scenes``) and a memory that explains half of
+  the scene (q = 2m/(m + n) = 2/3 for m well-matched memory objects in an n = 2m object
+  scene). Measured without it (``onboard bench obstruction --min-recall-q 0``), weak
+  memories cost pushes: three-objects recalled a one-box memory at q = 0.50 and needed
+  10 imagined pushes against TTS's 6.
 """
 
 from __future__ import annotations
@@ -66,6 +76,7 @@ from onboard.obstruction.scene import (
 from onboard.planning.experience import Recall
 
 __all__ = [
+    "DEFAULT_RECALL_Q",
     "DEFAULT_RETENTION_Q",
     "EXPERIENCE_FORMAT",
     "EXPERIENCE_FORMAT_VERSION",
@@ -78,6 +89,7 @@ __all__ = [
 ]
 
 DEFAULT_RETENTION_Q = 0.8  # keep a solved scene only if its best q is below this
+DEFAULT_RECALL_Q = 0.6  # recall a memory only if its q reaches this (module docstring)
 EXPERIENCE_FORMAT = "onboard.experience"
 EXPERIENCE_FORMAT_VERSION = 1
 
@@ -313,7 +325,11 @@ class ObstructionExperience:
         scene_of_state: SceneOfStateFn,
         *,
         cache_size: int = 65536,
+        min_quality: float = DEFAULT_RECALL_Q,
     ) -> None:
+        if not 0.0 <= min_quality <= 1.0:
+            raise ValueError(f"min_quality must be in [0, 1], got {min_quality!r}")
+        self.min_quality = min_quality
         self.memory = memory
         self.method = method
         self.scene_of_state = scene_of_state
@@ -343,7 +359,7 @@ class ObstructionExperience:
             return None
         query = SceneKey.from_objects(self.scene_of_state(state))
         result = self.method.recall(query, self.memory.index)
-        if result is None or result.q <= 0.0:
+        if result is None or result.q <= 0.0 or result.q < self.min_quality:
             return None
         stats = self.memory[result.memory_id].action_stats
         scores = translate_actions(stats, result.correspondence)
