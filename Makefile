@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-.PHONY: install demo test lint
+.PHONY: install demo test lint experience
 install: $(STAMP)
 
 # The main job on its embedded default.
@@ -26,3 +26,13 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+
+# The seed experience memory: every suite scenario solved by TTS for 10 s, offered in
+# suite order (wall-clock budgets, so a rebuild may differ in its statistics).
+experience: $(STAMP)
+	rm -f models/experience.json.new
+	for name in $$($(BIN)/python -c "from sim_hw.scenarios import scenario_names; print(*scenario_names())"); do \
+		$(BIN)/onboard plan --scenario $$name --algo tts --budget-s 10 --remember models/experience.json.new || exit 1; \
+	done
+	mv models/experience.json.new models/experience.json
+

@@ -315,6 +315,12 @@ def test_a_remembered_plan_transfers_to_look_alike_objects(tmp_path, rrvs):
         assert plan["reaches_goal"], algo
         pushes[algo] = plan["imagined_pushes"]
     assert pushes["ebtts"] * 5 <= pushes["tts"], pushes
+    again, _, _ = plan_scene(
+        lookalike, algo="ebtts", budget_s=None, iterations=300, seed=0, experience=exp,
+        stop_on_goal=True,
+    )  # fmt: skip
+    assert again["imagined_pushes"] == pushes["ebtts"]  # seeded EBTTS is reproducible
+    assert [a["name"] for a in again["actions"]] == [a["name"] for a in plan["actions"]]
 
 
 def test_the_benchmark_table_shows_every_algorithm_and_what_ebtts_recalled():
