@@ -9,14 +9,16 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from onboard import __version__
 from onboard.bench import BENCHMARKS
-from onboard.errors import OnboardError
+from onboard.errors import ConfigError, OnboardError
 
 
 def emit_json(doc: Any) -> None:
@@ -100,24 +102,84 @@ def _cmd_recall_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_plan(args: argparse.Namespace) -> int:
-    from onboard.obstruction.plan import draw_plan, load_scene, plan_scene
+def _plural(n: int, word: str) -> str:
+    if n == 1:
+        return f"{n} {word}"
+    return f"{n} {word}es" if word.endswith(("s", "sh", "ch", "x")) else f"{n} {word}s"
 
+
+def _writable(path: str | None, what: str) -> None:
+    """Create the parent folder of an output file now, before hours of work, or fail."""
+    if path is None:
+        return
+    from onboard.errors import OutputError
+
+    parent = Path(path).resolve().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(
+            f"cannot create the folder for the {what} ({exc.strerror})", subject=path
+        ) from None
+    if not os.access(parent, os.W_OK):
+        raise OutputError(f"cannot write the {what} into {parent}", subject=path)
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from onboard.obstruction.plan import (
+        DIRECTION_NAMES,
+        check_budget,
+        draw_plan,
+        load_scene,
+        plan_scene,
+    )
+
+    check_budget(args.budget_s, args.iterations)
+    if not 0.0 <= args.min_recall_q <= 1.0:
+        raise ConfigError(
+            f"must be in [0, 1], got {args.min_recall_q}",
+            subject="--min-recall-q",
+            hint="0 recalls every memory, 1 only exact ones",
+        )
+    for path, what in ((args.out, "plan"), (args.png, "picture"), (args.remember, "memory")):
+        _writable(path, what)
     scene = load_scene(args.scenario, args.scenarios)
-    experience = memory = rrvs = None
-    if args.memory or args.remember:
-        from onboard.obstruction.ebtts import SceneRRVs, empty_memory, provider
+    experience = recall_memory = keep_memory = rrvs = None
+    root_recall = None
+    probe_s = 0.0
+    if (args.memory and args.algo == "ebtts") or args.remember:
+        from onboard.obstruction.ebtts import SceneRRVs, empty_memory, provider, scene_key
         from onboard.obstruction.experience import ExperienceMemory
         from onboard.recall.model import load_model
 
         rrvs = SceneRRVs(load_model(args.models))
-        path = args.memory or args.remember
-        memory = (
-            ExperienceMemory.load(path)
-            if Path(path).exists() or args.memory
-            else empty_memory(rrvs.model)
-        )
-        experience = provider(memory, scene, rrvs)
+        if args.memory and args.algo == "ebtts":
+            recall_memory = ExperienceMemory.load(args.memory)
+        if args.remember:  # added to, never replaced by what --memory holds
+            same = (
+                recall_memory is not None
+                and Path(args.remember).resolve() == Path(args.memory).resolve()
+            )
+            if same:
+                keep_memory = recall_memory
+            elif Path(args.remember).exists():
+                keep_memory = ExperienceMemory.load(args.remember)
+            else:
+                keep_memory = empty_memory(rrvs.model)
+        t0 = time.perf_counter()
+        for o in scene.objects:  # probed once, before the search's budget starts
+            rrvs.rrv(o)
+        probe_s = time.perf_counter() - t0
+        if recall_memory is not None:
+            experience = provider(recall_memory, scene, rrvs, min_quality=args.min_recall_q)
+            best, q = recall_memory.best_q(scene_key(scene, rrvs))
+            root_recall = {
+                "memory_id": best,
+                "q": round(float(q), 4),
+                "recalled": best is not None and q >= args.min_recall_q,
+            }
+    elif args.memory:
+        print(f"onboard: --memory is only used by --algo ebtts, not {args.algo}", file=sys.stderr)
     tree: dict | None = {} if args.remember else None
     doc, before, after = plan_scene(
         scene,
@@ -126,15 +188,20 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         iterations=args.iterations,
         seed=args.seed,
         experience=experience,
+        budget_m=args.budget_m,
         tree=tree,
+        stop_on_goal=args.stop_on_goal,
     )
-    if args.remember and doc["reaches_goal"]:
+    doc["probe_s"] = round(probe_s, 3)
+    if root_recall is not None:
+        doc["root_recall"] = root_recall
+    if keep_memory is not None:
         from onboard.obstruction.ebtts import remember_plan
 
         doc["remembered"] = remember_plan(
-            memory, scene, tree, doc, rrvs, mode=args.remember_mode, memory_id=scene.name
+            keep_memory, scene, tree, doc, rrvs, mode=args.remember_mode, memory_id=scene.name
         )
-        memory.save(args.remember)
+        keep_memory.save(args.remember)
     if args.out:
         Path(args.out).write_text(json.dumps(doc, indent=1) + "\n")
     if args.png:
@@ -143,60 +210,135 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             before,
             after,
             args.png,
-            title=f"{scene.name}: {args.algo}, {len(doc['actions'])} pushes",
+            title=f"{scene.name}: {args.algo}, {_plural(len(doc['actions']), 'push')}",
+            actions=doc["actions"],
         )
     if args.json:
         emit_json(doc)
-    else:
-        print(
-            f"{scene.name}: {args.algo} {'reaches' if doc['reaches_goal'] else 'does not reach'} "
-            f"the goal, utility {doc['initial_utility']:.2f} → {doc['predicted_utility']:.2f}, "
-            f"{len(doc['actions'])} pushes, {doc['imagined_pushes']} imagined in "
-            f"{doc['wall_s']:.1f} s"
-        )
-        st = doc["stats"]
-        if st["first_solution_iteration"] is not None:
+        return 0
+    st = doc["stats"]
+    print(
+        f"{scene.name}: {args.algo} {'reaches' if doc['reaches_goal'] else 'does not reach'} "
+        f"the goal, utility {doc['initial_utility']:.2f} → {doc['predicted_utility']:.2f}, "
+        f"{_plural(len(doc['actions']), 'push')} ({doc['resources_used_m']:.2f} of "
+        f"{args.budget_m:g} m); {doc['imagined_pushes']} imagined in {st['elapsed_s']:.1f} s"
+    )
+    if probe_s:
+        print(f"  objects probed before the search: {len(scene.objects)} in {probe_s:.1f} s")
+    if root_recall is not None:
+        if root_recall["memory_id"] is None:
+            print("  memory: empty, nothing recalled")
+        elif root_recall["recalled"]:
+            print(f"  recalls memory {root_recall['memory_id']} (q {root_recall['q']:.2f})")
+        else:
             print(
-                f"  first solution at iteration {st['first_solution_iteration']} "
-                f"({st['first_solution_s']:.2f} s)"
+                f"  recalls nothing: the closest memory, {root_recall['memory_id']}, has "
+                f"q {root_recall['q']:.2f} < {args.min_recall_q:g}"
             )
-        for a in doc["actions"]:
+    if st["first_solution_iteration"] is not None:
+        print(
+            f"  first solution at iteration {st['first_solution_iteration']} "
+            f"({st['first_solution_s']:.2f} s)"
+        )
+    for a in doc["actions"]:
+        print(
+            f"  push {a['object_id']} towards {DIRECTION_NAMES[a['direction']]} at "
+            f"{a['offset']:+.1f} of its face for {a['duration_s']:g} s"
+        )
+    if args.remember:
+        if not doc["reaches_goal"]:
+            print(f"  remembered nothing in {args.remember}: no solution")
+        elif doc["remembered"]:
+            print(f"  remembered in {args.remember}: {', '.join(doc['remembered'])}")
+        else:
             print(
-                f"  push {a['object_id']} dir {a['direction']} offset {a['offset']:+.1f} "
-                f"for {a['duration_s']:g} s"
+                f"  remembered nothing in {args.remember}: every scene of the plan is "
+                "within the retention threshold of a memory held there"
             )
     return 0
 
 
 def _add_plan(commands: argparse._SubParsersAction) -> None:
+    from onboard.obstruction.experience import DEFAULT_RECALL_Q
+    from onboard.paths import models_dir, scenarios_dir
+
     p = commands.add_parser(
         "plan",
         help="plan one obstruction scenario offline in the imagination (json)",
         description="Search for pushes that open a path at least as wide as the robot, "
-        "imagining each push in PyBullet.",
-        epilog="example: onboard plan --scenario one-box --algo tts --budget-s 5 --json",
+        "imagining each push in PyBullet. The search runs until its budget is spent "
+        "(--budget-s and/or --iterations, whichever ends first; --stop-on-goal ends it at "
+        "the first solution) and returns, of the plans reaching the goal, the one driving "
+        "the fewest metres (else the one of highest utility). With --memory or "
+        "--remember, each object is first probed once in the imagination (about 2 s per "
+        "object), outside the budget. A push goes towards +x (across the corridor), +y, "
+        "-x or -y, at a lateral offset given as a fraction of the pushed face.",
+        epilog="examples:\n"
+        "  onboard plan --scenario one-box --algo tts --budget-s 5 --json\n"
+        "  onboard plan --scenario two-boxes --remember out/memory.json\n"
+        "  onboard plan --scenario lookalike --algo ebtts --memory out/memory.json "
+        "--stop-on-goal",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
         "--scenario", required=True, help="scenario name (in --scenarios) or a scene JSON file"
     )
     p.add_argument(
         "--scenarios",
-        default="models/scenarios",
+        default=str(scenarios_dir()),
         metavar="DIR",
-        help="folder of scenario JSON files (default models/scenarios)",
+        help="folder of scenario JSON files (default: the shipped suite, %(default)s)",
     )
-    p.add_argument("--algo", default="tts", choices=["uct", "tts", "ebtts"])
-    p.add_argument("--budget-s", type=float, default=5.0, help="wall-clock budget")
-    p.add_argument("--iterations", type=int, default=None, help="iteration budget")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--algo",
+        default="tts",
+        choices=["uct", "tts", "ebtts"],
+        help="plain UCT, Transplanted Tree Search, or TTS biased by experience (needs "
+        "--memory); default %(default)s",
+    )
+    p.add_argument(
+        "--budget-s",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="wall-clock search budget in seconds (default %(default)s)",
+    )
+    p.add_argument(
+        "--iterations",
+        type=int,
+        default=None,
+        metavar="N",
+        help="iteration budget; with a seed, the same N gives the same plan",
+    )
+    p.add_argument("--seed", type=int, default=0, help="random seed (default %(default)s)")
+    p.add_argument(
+        "--budget-m",
+        type=float,
+        default=3.0,
+        metavar="M",
+        help="resources of a plan: metres the robot may drive (default %(default)s)",
+    )
+    p.add_argument(
+        "--stop-on-goal",
+        action="store_true",
+        help="stop at the first solution (imagined pushes then count those to it)",
+    )
     p.add_argument(
         "--memory", default=None, metavar="FILE", help="experience memory to recall from (ebtts)"
+    )
+    p.add_argument(
+        "--min-recall-q",
+        type=float,
+        default=DEFAULT_RECALL_Q,
+        metavar="Q",
+        help="recall a memory only from this similarity on (default %(default)s)",
     )
     p.add_argument(
         "--remember",
         default=None,
         metavar="FILE",
-        help="add the solved scene to this experience memory (created if absent)",
+        help="add the solved plan's scenes to this experience memory (created if absent; "
+        "may be the --memory file)",
     )
     p.add_argument(
         "--remember-mode",
@@ -206,10 +348,15 @@ def _add_plan(commands: argparse._SubParsersAction) -> None:
         "the solved scene with its root statistics (root, as the thesis)",
     )
     p.add_argument(
-        "--models", default="models", metavar="DIR", help="recall model folder (default models)"
+        "--models",
+        default=str(models_dir()),
+        metavar="DIR",
+        help="recall model folder (default %(default)s)",
     )
     p.add_argument("--out", default=None, metavar="PLAN.json", help="write the plan here")
-    p.add_argument("--png", default=None, metavar="FILE", help="draw before/after")
+    p.add_argument(
+        "--png", default=None, metavar="FILE", help="draw the scene before and after the plan"
+    )
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")
     p.set_defaults(func=_cmd_plan)
 

@@ -118,29 +118,47 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _push_line(push: dict) -> str:
+    """One executed push in words (the JSON report has every field)."""
+    if not push.get("reachable", True):
+        return "approach pose not reachable, skipped"
+    words = []
+    if "arrived" in push:
+        words.append("arrived at the approach pose" if push["arrived"] else "did not arrive")
+    if isinstance(push.get("approach_error_m"), int | float):
+        words.append(f"{push['approach_error_m'] * 1000:.0f} mm off")
+    rest = {
+        k: v
+        for k, v in push.items()
+        if k not in ("action", "reachable", "arrived", "approach_error_m")
+    }
+    words += [f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in rest.items()]
+    return ", ".join(words)
+
+
 def _cmd_execute(args: argparse.Namespace) -> int:
-    from pathlib import Path
 
     from onboard.errors import ConfigError
-    from onboard.obstruction.plan import load_scene, replay_plan
+    from onboard.obstruction.plan import load_scene, read_plan, replay_plan
     from sim_hw.execute import execute_plan
     from sim_hw.scenarios import scenario, scenario_names
 
     if args.scenario in scenario_names():
         scene = scenario(args.scenario)
     else:
-        scene = load_scene(args.scenario, Path("models") / "scenarios")
-    try:
-        plan = json.loads(Path(args.plan).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"cannot read the plan ({exc})", subject=args.plan) from None
-    if plan.get("scenario") not in (None, scene.name):
+        scene = load_scene(args.scenario)
+    plan = read_plan(args.plan)
+    if plan["scenario"] != scene.name:
         raise ConfigError(
-            f"the plan is for scenario {plan.get('scenario')!r}, not {scene.name!r}",
+            f"the plan is for scenario {plan['scenario']!r}, not {scene.name!r}",
             subject=args.plan,
+            hint=f"plan {scene.name} with `onboard plan --scenario {scene.name} --out FILE`",
         )
+    predicted = plan.get("predicted_utility")
     report = execute_plan(
-        scene, replay_plan(scene, plan), predicted_utility=plan.get("predicted_utility")
+        scene,
+        replay_plan(scene, plan, source=args.plan),
+        predicted_utility=float(predicted) if isinstance(predicted, int | float) else None,
     )
     if args.json:
         emit_json(report.to_dict())
@@ -152,9 +170,7 @@ def _cmd_execute(args: argparse.Namespace) -> int:
             + (", passable" if report.passable else ", still blocked")
         )
         for p in report.pushes:
-            print(
-                f"  {p['action']}: " + ", ".join(f"{k} {v}" for k, v in p.items() if k != "action")
-            )
+            print(f"  {p['action']}: " + _push_line(p))
     return 0
 
 

@@ -144,6 +144,7 @@ def test_execute_cli_reports_the_outcome_of_a_plan_for_a_suite_scenario(tmp_path
     plan.write_text(
         json.dumps(
             {
+                "format_version": 1,
                 "scenario": "one-box",
                 "predicted_utility": 1.5,
                 "actions": [{"object_index": 0, "direction": 0, "offset": -0.3, "duration_s": 2.0}],

@@ -159,6 +159,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from onboard.paths import models_dir
+
     p = subparsers.add_parser(
         "recall",
         help="recall latency vs scikit-learn, novel-object RRV time, comparison time (json)",
@@ -166,7 +168,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="example: onboard bench recall --model models --novel 3 --json",
     )
-    p.add_argument("--model", default="models", help="model folder (default models)")
+    p.add_argument("--model", default=str(models_dir()), help="model folder (default %(default)s)")
     p.add_argument("--memory", type=int, default=10_000, help="memory size (default 10000)")
     p.add_argument("--queries", type=int, default=2000, help="queries (default 2000)")
     p.add_argument("--novel", type=int, default=3, help="novel objects to probe (default 3)")

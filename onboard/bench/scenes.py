@@ -310,6 +310,8 @@ def _print_table(doc: dict[str, Any]) -> None:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from onboard.paths import models_dir
+
     p = subparsers.add_parser(
         "scenes",
         help="scene recall: loop closure vs saccades, accuracy, q, time; retention (json)",
@@ -317,7 +319,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="example: onboard bench scenes --memories 200 --queries 100 --json",
     )
-    p.add_argument("--model", default="models", help="model folder (default models)")
+    p.add_argument("--model", default=str(models_dir()), help="model folder (default %(default)s)")
     p.add_argument("--memories", type=int, default=200, help="memory scenes (default 200)")
     p.add_argument("--queries", type=int, default=100, help="queries per kind (default 100)")
     p.add_argument("--seed", type=int, default=0)

@@ -266,11 +266,19 @@ class ExperienceMemory:
         """Read a saved memory; ``metric`` overrides the stored one. Any problem is an
         :class:`ExperienceFileError` naming the file."""
         p = Path(path)
-        hint = "restore the file or delete it to start with an empty memory"
+        hint = (
+            "restore the file, or start a new memory in its place with "
+            "`onboard plan --scenario NAME --remember FILE`"
+        )
         try:
             doc = json.loads(p.read_text())
         except FileNotFoundError:
-            raise ExperienceFileError("no such experience file", subject=str(p)) from None
+            raise ExperienceFileError(
+                "no such experience file",
+                subject=str(p),
+                hint="make one with `onboard plan --scenario NAME --remember FILE`, or "
+                "use the seed memory models/experience.json",
+            ) from None
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise ExperienceFileError(
                 f"not readable JSON ({exc})", subject=str(p), hint=hint

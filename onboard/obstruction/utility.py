@@ -906,7 +906,10 @@ def draw(
         ax.plot(p[:, 0], p[:, 1], color=path_color, lw=1.5, label="widest path")
     if result is not None and result.gap is not None and result.bottleneck_xy is not None:
         g = np.asarray(result.gap)
-        ax.plot(g[:, 0], g[:, 1], color="crimson", lw=2.5, solid_capstyle="butt")
+        ax.plot(
+            g[:, 0], g[:, 1], color="crimson", lw=2.5, solid_capstyle="butt",
+            label="narrowest gap",
+        )  # fmt: skip
         bx, by = result.bottleneck_xy
         ax.annotate(
             f"{result.width_m * 1000:.0f} mm, score {result.score:.2f}",
@@ -915,6 +918,8 @@ def draw(
             textcoords="offset points",
             color="crimson",
             fontsize=8,
+            bbox={"fc": "white", "ec": "none", "alpha": 0.85, "pad": 1.0},
+            zorder=5,
         )
     elif result is not None:
         ax.text(
