@@ -270,7 +270,7 @@ def _add_plan(commands: argparse._SubParsersAction) -> None:
         "(--budget-s and/or --iterations, whichever ends first; --stop-on-goal ends it at "
         "the first solution) and returns, of the plans reaching the goal, the one driving "
         "the fewest metres (else the one of highest utility). With --memory or "
-        "--remember, each object is first probed once in the imagination (about 2 s per "
+        "--remember, each object is first probed once in the imagination (about 0.5 s per "
         "object), outside the budget. A push goes towards +x (across the corridor), +y, "
         "-x or -y, at a lateral offset given as a fraction of the pushed face.",
         epilog="examples:\n"

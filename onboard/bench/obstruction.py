@@ -19,7 +19,7 @@ two-boxes (the same layout with objects that respond alike, the knowledge transf
 thesis claims) only when both are benchmarked. A memory is recalled only from
 q = --min-recall-q on.
 
-With ebtts, each object of a scene is also probed once in the imagination (about 2 s
+With ebtts, each object of a scene is also probed once in the imagination (about 0.5 s
 per object) to describe how it responds as it lies; this happens before planning,
 outside the budget.
 

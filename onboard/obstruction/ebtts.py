@@ -1,8 +1,8 @@
 """EBTTS for obstructions: the glue between the recall model, scenes and the planner.
 
 * :class:`SceneRRVs` gives every object of a scene its reduced response vector, probed
-  in the imagination as the object lies (:mod:`onboard.recall.novel`, the ``face``
-  protocol by default: 20 runs, ≈ 2.3 s per object), cached per object.
+  in the imagination as the object lies (:mod:`onboard.recall.novel`, the ``quick``
+  protocol by default: 4 runs, ≈ 0.5 s per object), cached per object.
 * :func:`provider` builds the planner's experience provider
   (:class:`onboard.obstruction.experience.ObstructionExperience`) for a scene: a search
   state becomes a :class:`~onboard.obstruction.scene.SceneKey` of the objects where the
@@ -45,21 +45,22 @@ class SceneRRVs:
     """RRVs of scene objects as they lie, probed in the imagination once per object.
 
     A scene object is described by how it responds to pushes *in the pose it is found
-    in*: the object is probed with the reduced protocol (``face``: the 20 runs of one
-    down face, ≈ 2.3 s per object; ``quick``: its 4 centred runs, ≈ 0.5 s) standing as
-    it stands in the scene, pushed from the arena's ±x and ±y sides
-    (:func:`onboard.protocol.run_geometry` with a base orientation), and projected on
-    the recall model's basis by least squares on those runs' entries. The pushes a
-    scene's actions make are exactly these, so two objects that move alike under them
-    get close RRVs whatever their shapes, frames or catalogue entries. (Probing in the
-    object's own frame instead, or taking a known object's whole-protocol RRV, mixes in
-    its response on faces it is not lying on: measured on the suite's look-alike pair,
-    two-boxes ↔ lookalike scores q = 0.37 with 4 runs in the object frame and 0.50
-    with all 120, against 0.58 with 4 and 0.71 with 20 runs as they lie.)
-    Cached per object shape and resting orientation.
+    in*: the object is probed with a reduced protocol standing as it stands in the
+    scene, pushed from the arena's ±x and ±y sides (:func:`onboard.protocol.run_geometry`
+    with a base orientation), and projected on the recall model's basis by least squares
+    on those runs' entries. The pushes a scene's actions make are exactly these, so two
+    objects that move alike under them get close RRVs whatever their shapes, frames or
+    catalogue entries. (Probing in the object's own frame instead, or taking a known
+    object's whole-protocol RRV, mixes in its response on faces it is not lying on.)
+    ``quick`` (the default: the 4 centred pushes, ≈ 0.5 s per object) or ``face`` (all
+    20 pushes of that pose, ≈ 2.2 s). Measured on the suite's look-alike pair,
+    two-boxes ↔ lookalike scores q = 0.97 with ``quick`` and 1.00 with ``face``, and
+    ``onboard bench obstruction`` gives the same pushes with either; in the objects' own
+    frames it scored 0.37 with 4 runs and 0.50 with all 120. Cached per object shape and
+    resting orientation.
     """
 
-    def __init__(self, model: RecallModel, *, protocol: str = "face") -> None:
+    def __init__(self, model: RecallModel, *, protocol: str = "quick") -> None:
         self.model = model
         self.protocol = protocol
         self._cache: dict[tuple[str, tuple[float, ...]], np.ndarray] = {}
