@@ -302,7 +302,7 @@ def open_dataset(path: str | Path) -> Dataset:
         root / MANIFEST,
         version=FORMAT_VERSION,
         error=DatasetError,
-        kind="dataset",
+        kind="dataset manifest",
         remedy="generate the dataset with this version: sim-hw dataset --set SET --out DIR",
     )
     return Dataset(root, manifest)

@@ -1,9 +1,9 @@
-"""Versioned JSON manifests: the one reader for every folder the product writes.
+"""Versioned JSON documents: the one reader for what the product writes with a version.
 
-Datasets (``manifest.json`` of ``sim-hw dataset``) and recall models (``manifest.json``
-of ``onboard recall fit``) both start with a JSON manifest carrying ``format_version``;
-reading one fails the same way everywhere — missing, not JSON, another version — with
-an error that names the file and says how to make a good one.
+Datasets (``manifest.json`` of ``sim-hw dataset``), recall models (``manifest.json`` of
+``onboard recall fit``) and plans (``onboard plan --out``) are JSON objects carrying
+``format_version``; reading one fails the same way everywhere — missing, not JSON,
+another version — with an error that names the file and says how to make a good one.
 """
 
 from __future__ import annotations
@@ -20,19 +20,25 @@ __all__ = ["read_versioned_json"]
 def read_versioned_json(
     path: str | Path, *, version: int, error: type[OnboardError], kind: str, remedy: str
 ) -> dict[str, Any]:
-    """The manifest at ``path`` if it exists, is a JSON object and has ``version``.
+    """The JSON object at ``path`` if it exists, is a JSON object and has ``version``.
 
-    ``kind`` names what the manifest describes ("dataset", "model") in the messages;
+    ``kind`` names the document in the messages ("dataset manifest", "plan");
     ``remedy`` is the hint of every error.
     """
     p = Path(path)
     if not p.exists():
-        raise error(f"missing {kind} manifest", subject=str(p), hint=remedy)
+        raise error(f"missing {kind}", subject=str(p), hint=remedy)
     try:
         doc = json.loads(p.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except json.JSONDecodeError as exc:
         raise error(
-            f"{kind} manifest is not valid JSON ({exc})", subject=str(p), hint=remedy
+            f"{kind} is not valid JSON (line {exc.lineno} column {exc.colno})",
+            subject=str(p),
+            hint=remedy,
+        ) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(
+            f"{kind} cannot be read ({exc.__class__.__name__})", subject=str(p), hint=remedy
         ) from None
     found = doc.get("format_version") if isinstance(doc, dict) else None
     if found != version:

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from onboard.errors import ConfigError
+from onboard.manifest import read_versioned_json
 from onboard.obstruction.domain import ObstructionDomain
 from onboard.obstruction.imagination import Imagination, ImaginedState, PushAction
 from onboard.obstruction.world import ObstructionScene
@@ -169,27 +170,11 @@ def read_plan(path: str | Path) -> dict[str, Any]:
     when it is missing, not JSON, or not a plan of this format version."""
     p = Path(path)
     hint = "write one with `onboard plan --scenario NAME --out PLAN.json`"
-    try:
-        doc = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError("no such plan file", subject=str(p), hint=hint) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(
-            f"cannot read the plan ({exc.__class__.__name__})", subject=str(p)
-        ) from None
-    except json.JSONDecodeError as exc:
-        raise ConfigError(
-            f"not valid JSON (line {exc.lineno} column {exc.colno})", subject=str(p), hint=hint
-        ) from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("actions"), list):
+    doc = read_versioned_json(
+        p, version=PLAN_FORMAT_VERSION, error=ConfigError, kind="plan", remedy=hint
+    )
+    if not isinstance(doc.get("actions"), list):
         raise ConfigError("not a plan (no list of actions)", subject=str(p), hint=hint)
-    if doc.get("format_version") != PLAN_FORMAT_VERSION:
-        raise ConfigError(
-            f"plan format version {doc.get('format_version')!r}, this onboard reads "
-            f"{PLAN_FORMAT_VERSION}",
-            subject=str(p),
-            hint=hint,
-        )
     if not isinstance(doc.get("scenario"), str):
         raise ConfigError("the plan names no scenario", subject=str(p), hint=hint)
     return doc

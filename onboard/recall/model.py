@@ -243,7 +243,7 @@ def load_model(model_dir: str | Path) -> RecallModel:
         root / MANIFEST,
         version=MODEL_FORMAT_VERSION,
         error=RecallModelError,
-        kind="model",
+        kind="model manifest",
         remedy="build the model with this version: onboard recall fit --data DIR --out DIR",
     )
     files = manifest.get("files", {})
