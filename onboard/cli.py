@@ -148,7 +148,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     root_recall = None
     probe_s = 0.0
     if (args.memory and args.algo == "ebtts") or args.remember:
-        from onboard.obstruction.ebtts import SceneRRVs, empty_memory, provider, scene_key
+        from onboard.obstruction.ebtts import SceneRRVs, closest_memory, empty_memory, provider
         from onboard.obstruction.experience import ExperienceMemory
         from onboard.recall.model import load_model
 
@@ -172,12 +172,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         probe_s = time.perf_counter() - t0
         if recall_memory is not None:
             experience = provider(recall_memory, scene, rrvs, min_quality=args.min_recall_q)
-            best, q = recall_memory.best_q(scene_key(scene, rrvs))
-            root_recall = {
-                "memory_id": best,
-                "q": round(float(q), 4),
-                "recalled": best is not None and q >= args.min_recall_q,
-            }
+            root_recall = closest_memory(recall_memory, scene, rrvs, min_quality=args.min_recall_q)
     elif args.memory:
         print(f"onboard: --memory is only used by --algo ebtts, not {args.algo}", file=sys.stderr)
     tree: dict | None = {} if args.remember else None

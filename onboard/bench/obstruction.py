@@ -85,6 +85,17 @@ def _execute(scene_file: Path, plan: dict[str, Any], tmp: Path) -> float | None:
     return float(json.loads(r.stdout)["achieved_utility"])
 
 
+def _recall_cell(
+    recall: dict[str, Any] | None, min_recall_q: float, *, empty: str, below: str
+) -> str:
+    """The memory closest to a scene and its q, ``below`` appended when it is not
+    recalled (q under ``min_recall_q``), ``empty`` without a memory."""
+    if not recall or recall.get("memory_id") is None:
+        return empty
+    suffix = below if recall["q"] < min_recall_q else ""
+    return f"{recall['memory_id']} ({recall['q']:.2f}{suffix})"
+
+
 def markdown_table(doc: dict[str, Any]) -> str:
     """The benchmark document as README's Markdown table: per scenario and budget, each
     algorithm's solved seeds and median pushes to the first solution, the executed
@@ -118,12 +129,14 @@ def markdown_table(doc: dict[str, Any]) -> str:
             if executed
             else "—"
         )
-        rr = (by.get("ebtts") or {}).get("root_recall")
-        if not rr or rr["memory_id"] is None:
-            row.append("—")
-        else:
-            below = rr["q"] < doc.get("min_recall_q", 0.0)
-            row.append(f"{rr['memory_id']} ({rr['q']:.2f}{', below: none' if below else ''})")
+        row.append(
+            _recall_cell(
+                (by.get("ebtts") or {}).get("root_recall"),
+                doc.get("min_recall_q", 0.0),
+                empty="—",
+                below=", below: none",
+            )
+        )
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
 
@@ -245,10 +258,10 @@ def run(args: argparse.Namespace) -> int:
     from onboard.cli import emit_json
     from onboard.obstruction.ebtts import (
         SceneRRVs,
+        closest_memory,
         empty_memory,
         provider,
         remember_plan,
-        scene_key,
     )
     from onboard.obstruction.plan import load_scene, plan_scene
     from onboard.recall.model import load_model
@@ -301,8 +314,7 @@ def run(args: argparse.Namespace) -> int:
             )
             root_recall = None
             if exp is not None and len(memory):
-                best, q = memory.best_q(scene_key(scene, rrvs))
-                root_recall = {"memory_id": best, "q": round(float(q), 3)}
+                root_recall = closest_memory(memory, scene, rrvs, min_quality=args.min_recall_q)
             for budget in budgets:
                 for algo in algos:
                     solved, pushes, executed = 0, [], []
@@ -394,14 +406,13 @@ def format_row(row: dict[str, Any], *, executed: bool, min_recall_q: float) -> s
     line = " ".join(
         f"{c:{align}{width}s}" for c, (_, width, align) in zip(cells, _COLUMNS, strict=True)
     )
-    rr = row.get("root_recall")
     if row["algo"] == "ebtts":
-        if not rr or rr.get("memory_id") is None:
-            line += "  - (no memory held)"
-        elif rr["q"] < min_recall_q:
-            line += f"  {rr['memory_id']} ({rr['q']:.2f}, below {min_recall_q:g}: not recalled)"
-        else:
-            line += f"  {rr['memory_id']} ({rr['q']:.2f})"
+        line += "  " + _recall_cell(
+            row.get("root_recall"),
+            min_recall_q,
+            empty="- (no memory held)",
+            below=f", below {min_recall_q:g}: not recalled",
+        )
     return line.rstrip()
 
 
@@ -492,7 +503,6 @@ def summarise(rows: list[dict[str, Any]], *, min_recall_q: float | None = None) 
             "executed_passable": f"{sum(u >= 1 for u in ex)}/{len(ex)}",
         }
     tts = {(r["scenario"], r["budget_s"]): r for r in rows if r["algo"] == "tts"}
-    groups: dict[str, list[float]] = {"relevant": [], "weak": [], "none": []}
     cases = []
     ebtts_only = tts_only = 0
     for r in rows:
@@ -510,7 +520,6 @@ def summarise(rows: list[dict[str, Any]], *, min_recall_q: float | None = None) 
         ratio = ebtts_pushes / tts_pushes
         q = float((r.get("root_recall") or {}).get("q") or 0.0)
         group = _group(r.get("root_recall"), min_recall_q)
-        groups[group].append(ratio)
         cases.append(
             {
                 "scenario": r["scenario"],
@@ -521,16 +530,24 @@ def summarise(rows: list[dict[str, Any]], *, min_recall_q: float | None = None) 
                 "ratio": ratio,
             }
         )
-    out["ebtts_over_tts_pushes_median_ratio"] = _median([c["ratio"] for c in cases])
+
+    def ratio(group: str | None = None, min_tts_pushes: float = 0.0) -> float | None:
+        return _median(
+            [
+                c["ratio"]
+                for c in cases
+                if group in (None, c["group"]) and c["tts_pushes"] >= min_tts_pushes
+            ]
+        )
+
+    out["ebtts_over_tts_pushes_median_ratio"] = ratio()
     out["relevant_memory_q"] = DEFAULT_RETENTION_Q
     out["min_recall_q"] = min_recall_q
-    out["ebtts_over_tts_with_relevant_memory"] = _median(groups["relevant"])
+    out["ebtts_over_tts_with_relevant_memory"] = ratio("relevant")
     # A fifth of TTS's pushes is only possible where TTS needs at least 5.
-    out["ebtts_over_tts_with_relevant_memory_where_tts_needs_5_or_more"] = _median(
-        [c["ratio"] for c in cases if c["group"] == "relevant" and c["tts_pushes"] >= 5]
-    )
-    out["ebtts_over_tts_with_weak_memory"] = _median(groups["weak"])
-    out["ebtts_over_tts_without_memory"] = _median(groups["none"])
+    out["ebtts_over_tts_with_relevant_memory_where_tts_needs_5_or_more"] = ratio("relevant", 5)
+    out["ebtts_over_tts_with_weak_memory"] = ratio("weak")
+    out["ebtts_over_tts_without_memory"] = ratio("none")
     out["solved_by_ebtts_only"] = ebtts_only
     out["solved_by_tts_only"] = tts_only
     out["ebtts_over_tts_cases"] = cases

@@ -32,6 +32,7 @@ from onboard.recall.model import RecallModel
 
 __all__ = [
     "SceneRRVs",
+    "closest_memory",
     "node_action_stats",
     "path_memories",
     "provider",
@@ -118,6 +119,23 @@ def provider(
         lambda state: scene_objects(scene, rrvs, state),
         min_quality=min_quality,
     )
+
+
+def closest_memory(
+    memory: ExperienceMemory,
+    scene: ObstructionScene,
+    rrvs: SceneRRVs,
+    *,
+    min_quality: float = DEFAULT_RECALL_Q,
+) -> dict[str, Any]:
+    """The memory closest to ``scene`` as it stands: ``memory_id`` (None when the memory
+    is empty), its ``q``, and whether it is ``recalled`` (q reaches ``min_quality``)."""
+    best, q = memory.best_q(scene_key(scene, rrvs))
+    return {
+        "memory_id": best,
+        "q": round(float(q), 4),
+        "recalled": best is not None and q >= min_quality,
+    }
 
 
 def root_action_stats(tree: dict[str, Any]) -> dict[str, tuple[int, float]]:
