@@ -531,7 +531,7 @@ def summarise(rows: list[dict[str, Any]], *, min_recall_q: float | None = None) 
             }
         )
 
-    def ratio(group: str | None = None, min_tts_pushes: float = 0.0) -> float | None:
+    def median_ratio(group: str | None = None, min_tts_pushes: float = 0.0) -> float | None:
         return _median(
             [
                 c["ratio"]
@@ -540,14 +540,15 @@ def summarise(rows: list[dict[str, Any]], *, min_recall_q: float | None = None) 
             ]
         )
 
-    out["ebtts_over_tts_pushes_median_ratio"] = ratio()
+    out["ebtts_over_tts_pushes_median_ratio"] = median_ratio()
     out["relevant_memory_q"] = DEFAULT_RETENTION_Q
     out["min_recall_q"] = min_recall_q
-    out["ebtts_over_tts_with_relevant_memory"] = ratio("relevant")
+    out["ebtts_over_tts_with_relevant_memory"] = median_ratio("relevant")
     # A fifth of TTS's pushes is only possible where TTS needs at least 5.
-    out["ebtts_over_tts_with_relevant_memory_where_tts_needs_5_or_more"] = ratio("relevant", 5)
-    out["ebtts_over_tts_with_weak_memory"] = ratio("weak")
-    out["ebtts_over_tts_without_memory"] = ratio("none")
+    key = "ebtts_over_tts_with_relevant_memory_where_tts_needs_5_or_more"
+    out[key] = median_ratio("relevant", 5)
+    out["ebtts_over_tts_with_weak_memory"] = median_ratio("weak")
+    out["ebtts_over_tts_without_memory"] = median_ratio("none")
     out["solved_by_ebtts_only"] = ebtts_only
     out["solved_by_tts_only"] = tts_only
     out["ebtts_over_tts_cases"] = cases
