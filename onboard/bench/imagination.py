@@ -23,6 +23,8 @@ import sys
 import time
 from typing import Any
 
+from onboard.bench import add_parser
+
 __all__ = ["register", "run"]
 
 
@@ -142,10 +144,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
+    p = add_parser(
+        subparsers,
         "imagination",
+        __doc__,
         help="protocol simulation speed against raw PyBullet stepping (json)",
-        description=__doc__.split("\n\n")[1] if __doc__ else None,
         epilog="example: onboard bench imagination --objects 2 --repeat 3 --json",
     )
     p.add_argument(

@@ -43,6 +43,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from onboard.bench import add_parser
+
 __all__ = [
     "ALGOS",
     "format_header",
@@ -559,11 +561,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from onboard.obstruction.experience import DEFAULT_RECALL_Q
     from onboard.paths import models_dir, scenarios_dir
 
-    p = subparsers.add_parser(
+    p = add_parser(
+        subparsers,
         "obstruction",
+        __doc__,
         help="UCT, TTS and EBTTS on the scenario suite, executed in the emulated world (json)",
-        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="example: onboard bench obstruction --names two-boxes,lookalike --budgets 2 "
         "--seeds 2 --json",
     )

@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from onboard.bench import add_parser
+
 __all__ = ["register", "run"]
 
 
@@ -161,11 +163,11 @@ def run(args: argparse.Namespace) -> int:
 def register(subparsers: argparse._SubParsersAction) -> None:
     from onboard.paths import models_dir
 
-    p = subparsers.add_parser(
+    p = add_parser(
+        subparsers,
         "recall",
+        __doc__,
         help="recall latency vs scikit-learn, novel-object RRV time, comparison time (json)",
-        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="example: onboard bench recall --model models --novel 3 --json",
     )
     p.add_argument("--model", default=str(models_dir()), help="model folder (default %(default)s)")

@@ -43,6 +43,8 @@ from typing import Any
 
 import numpy as np
 
+from onboard.bench import add_parser
+
 __all__ = ["register", "run"]
 
 KINDS = ("jitter", "extra", "removed", "lookalike_one", "lookalike_all", "unrelated")
@@ -312,11 +314,11 @@ def _print_table(doc: dict[str, Any]) -> None:
 def register(subparsers: argparse._SubParsersAction) -> None:
     from onboard.paths import models_dir
 
-    p = subparsers.add_parser(
+    p = add_parser(
+        subparsers,
         "scenes",
+        __doc__,
         help="scene recall: loop closure vs saccades, accuracy, q, time; retention (json)",
-        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="example: onboard bench scenes --memories 200 --queries 100 --json",
     )
     p.add_argument("--model", default=str(models_dir()), help="model folder (default %(default)s)")
