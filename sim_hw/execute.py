@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckSpec
-from onboard.obstruction.imagination import Imagination, PushAction, read_state
+from onboard.obstruction.actions import PushAction
+from onboard.obstruction.imagination import Imagination, read_state
 from onboard.obstruction.world import ObstructionScene, build_scene
 from onboard.physics import PhysicsWorld
 from sim_hw.hardware import EmulatedEPuck

@@ -10,8 +10,9 @@ from pathlib import Path
 import pytest
 
 from onboard.objects import box_spec
+from onboard.obstruction.actions import PushAction
 from onboard.obstruction.domain import ObstructionDomain
-from onboard.obstruction.imagination import Imagination, PushAction
+from onboard.obstruction.imagination import Imagination
 from onboard.obstruction.plan import load_scene, plan_scene, replay_plan
 from onboard.obstruction.utility import Arena
 from onboard.obstruction.world import ObstructionScene, RobotPose, resting_pose

@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from onboard.errors import OnboardError
+from onboard.obstruction.actions import action_name, parse_action_name
 from onboard.obstruction.experience import (
     DEFAULT_RECALL_Q,
     DEFAULT_RETENTION_Q,
@@ -29,9 +30,7 @@ from onboard.obstruction.scene import (
     SceneKey,
     SceneMetric,
     SceneObject,
-    action_name,
     match_scenes,
-    parse_action_name,
 )
 from onboard.planning.experience import Recall
 from onboard.recall.model import load_model

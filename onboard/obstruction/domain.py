@@ -26,7 +26,8 @@ import math
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 
-from onboard.obstruction.imagination import Imagination, ImaginedState, PushAction
+from onboard.obstruction.actions import PushAction
+from onboard.obstruction.imagination import Imagination, ImaginedState
 from onboard.planning.domain import Transition
 
 __all__ = ["ActionGrid", "ObstructionDomain"]

@@ -63,6 +63,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from onboard.errors import OnboardError, OutputError
+from onboard.obstruction.actions import action_name, parse_action_name
 from onboard.obstruction.scene import (
     LoopClosureMatcher,
     RecallMethod,
@@ -70,8 +71,6 @@ from onboard.obstruction.scene import (
     SceneKey,
     SceneMetric,
     SceneObject,
-    action_name,
-    parse_action_name,
 )
 from onboard.planning.experience import Recall
 

@@ -8,9 +8,9 @@ answers: *from this state, what does this push do?*
 
 * **State** (:class:`ImaginedState`): every object's body pose and the robot's pose.
   Objects are at rest between pushes, so the poses are the whole physical state.
-* **Push** (:class:`PushAction`): an object, a push direction in the arena frame
-  (0 = towards +x, 1 = +y, 2 = −x, 3 = −y), a lateral offset as a fraction of the face
-  width, and a duration. The robot is placed at the approach pose — :data:`APPROACH_GAP_M`
+* **Push** (:class:`~onboard.obstruction.actions.PushAction`): an object, a push
+  direction in the arena frame, a lateral offset as a fraction of the face width, and a
+  duration. The robot is placed at the approach pose — :data:`APPROACH_GAP_M`
   from the object's footprint on the side opposite the push, facing along it — and
   drives at full speed for the duration; then the world settles (until every object is
   slower than 1 mm/s, at most :data:`SETTLE_MAX_S`).
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckSpec, drive
-from onboard.obstruction.scene import action_name
+from onboard.obstruction.actions import PushAction
 from onboard.obstruction.utility import Reachability, UtilityEvaluator, WidestPath
 from onboard.obstruction.world import ObstructionScene, PlacedObject, RobotPose, build_scene
 from onboard.physics import PhysicsConfig, PhysicsWorld
@@ -43,7 +43,6 @@ __all__ = [
     "SETTLE_MAX_S",
     "Imagination",
     "ImaginedState",
-    "PushAction",
     "PushOutcome",
     "read_state",
 ]
@@ -52,19 +51,6 @@ APPROACH_GAP_M = 0.01
 SETTLE_MAX_S = 1.0
 _REST_SPEED_M_S = 0.001
 _PARK_XY_M = (50.0, 50.0)
-_DIRECTIONS = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
-
-
-@dataclass(frozen=True)
-class PushAction:
-    object_index: int
-    direction: int  # 0 +x, 1 +y, 2 −x, 3 −y (arena frame)
-    offset: float  # fraction of the face width, positive to the push's left
-    duration_s: float
-
-    @property
-    def name(self) -> str:
-        return action_name(self.object_index, self.direction, self.offset, self.duration_s)
 
 
 @dataclass(frozen=True)
@@ -165,7 +151,7 @@ class Imagination:
         if footprints is None:
             footprints = self.footprints(state)
         poly = footprints[action.object_index]
-        nx, ny = _DIRECTIONS[action.direction]
+        nx, ny = action.direction_vector
         tx, ty = -ny, nx  # the push's left
         along = poly @ np.array([nx, ny])
         across = poly @ np.array([tx, ty])

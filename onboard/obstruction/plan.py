@@ -17,8 +17,9 @@ from typing import Any
 
 from onboard.errors import ConfigError
 from onboard.manifest import read_versioned_json
+from onboard.obstruction.actions import PushAction
 from onboard.obstruction.domain import ObstructionDomain
-from onboard.obstruction.imagination import Imagination, ImaginedState, PushAction
+from onboard.obstruction.imagination import Imagination, ImaginedState
 from onboard.obstruction.world import ObstructionScene
 
 __all__ = [

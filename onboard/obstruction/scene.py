@@ -21,10 +21,6 @@ Concepts
   query object i that attains it.
 * :class:`LoopClosureMatcher` and :class:`SaccadeRecall` — the two recall methods over
   a :class:`SceneIndex` of memories, each returning a :class:`RecallResult`.
-* :func:`action_name` / :func:`parse_action_name` — the one definition of push-action
-  names, ``o{i}:d{k}:x{offset:+.1f}:t{duration:g}`` (object index in the scene list,
-  direction 0..3 = +x, +y, −x, −y in the arena frame, lateral offset as a fraction of
-  the face width, duration in s). Recall translates them between scenes by index.
 
 The similarity q(s, m)
 ----------------------
@@ -110,7 +106,6 @@ per relative-position check.
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -128,43 +123,8 @@ __all__ = [
     "SceneMatch",
     "SceneMetric",
     "SceneObject",
-    "action_name",
     "match_scenes",
-    "parse_action_name",
 ]
-
-# ------------------------------------------------------------------------ action names
-
-_ACTION_RE = re.compile(r"^o(\d+):d([0-3]):x([+-]\d+\.\d):t([0-9.eE+-]+)$")
-N_DIRECTIONS = 4  # 0 = +x, 1 = +y, 2 = −x, 3 = −y (arena frame)
-
-
-def action_name(i: int, k: int, offset: float, duration: float) -> str:
-    """The push on object ``i`` in direction ``k`` at lateral ``offset`` for ``duration`` s."""
-    if not (isinstance(i, int | np.integer) and i >= 0):
-        raise ValueError(f"object index must be an int >= 0, got {i!r}")
-    if not (isinstance(k, int | np.integer) and 0 <= k < N_DIRECTIONS):
-        raise ValueError(f"push direction must be 0..3, got {k!r}")
-    if not (math.isfinite(offset) and math.isfinite(duration) and duration > 0):
-        raise ValueError(f"offset must be finite and duration > 0, got {offset!r}, {duration!r}")
-    off = f"{offset:+.1f}"
-    if off == "-0.0":
-        off = "+0.0"  # one name per action
-    return f"o{int(i)}:d{int(k)}:x{off}:t{duration:g}"
-
-
-def parse_action_name(name: str) -> tuple[int, int, float, float]:
-    """(object index, direction, offset, duration) of a push-action name; ValueError if not one."""
-    m = _ACTION_RE.match(name)
-    if m is None:
-        raise ValueError(
-            f"not a push-action name: {name!r} (expected o{{i}}:d{{k}}:x{{offset:+.1f}}:t{{s}})"
-        )
-    duration = float(m.group(4))
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"push-action name {name!r} has a non-positive duration")
-    return int(m.group(1)), int(m.group(2)), float(m.group(3)), duration
-
 
 # ------------------------------------------------------------------------------ keys
 
