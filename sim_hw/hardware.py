@@ -18,14 +18,14 @@ charge left. A coarse model: enough for the daemon to see a battery that drains.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckBody, EPuckSpec, build_epuck, drive, ir_raw_from_distance
+from onboard.geometry import Pose2D
 from onboard.physics import PhysicsWorld
 
-__all__ = ["EmulatedEPuck", "Pose2D"]
+__all__ = ["EmulatedEPuck"]
 
 _INT32 = 2**31
 _IDLE_W = 0.4
@@ -36,13 +36,6 @@ _SKIN_M = 1e-4  # rays start just outside the body so they do not hit it
 
 def _wrap_int32(x: int) -> int:
     return (x + _INT32) % (2 * _INT32) - _INT32
-
-
-@dataclass(frozen=True)
-class Pose2D:
-    x_m: float
-    y_m: float
-    yaw_rad: float
 
 
 class EmulatedEPuck:

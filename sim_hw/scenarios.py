@@ -57,6 +57,7 @@ import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckSpec
 from onboard.errors import ConfigError
+from onboard.geometry import Pose2D
 from onboard.objects import (
     NAMED_MESHES,
     ObjectSpec,
@@ -73,7 +74,7 @@ from onboard.obstruction.utility import (  # _body_points: the hull the footprin
     WidestPath,
     _body_points,
 )
-from onboard.obstruction.world import ObstructionScene, PlacedObject, RobotPose, resting_pose
+from onboard.obstruction.world import ObstructionScene, PlacedObject, resting_pose
 
 __all__ = [
     "CORRIDOR_LENGTH_M",
@@ -98,7 +99,7 @@ _ARENA_WIDTH_M = 0.40
 _END_ZONE_M = 0.15
 
 # Three e-pucks abreast in the start region, 2 cm apart, facing +x.
-_ROBOTS = tuple(RobotPose(-0.50, y, 0.0) for y in (-0.09, 0.0, 0.09))
+_ROBOTS = tuple(Pose2D(-0.50, y, 0.0) for y in (-0.09, 0.0, 0.09))
 
 # The teddy bear stands on no face of its bounding box: dropped upright it settles
 # leaning back by 10°. This is that rest tilt (yaw removed), measured by dropping it

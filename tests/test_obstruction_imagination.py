@@ -9,13 +9,14 @@ from pathlib import Path
 
 import pytest
 
+from onboard.geometry import Pose2D
 from onboard.objects import box_spec
 from onboard.obstruction.actions import PushAction
 from onboard.obstruction.domain import ObstructionDomain
 from onboard.obstruction.imagination import Imagination
 from onboard.obstruction.plan import load_scene, plan_scene, replay_plan
 from onboard.obstruction.utility import Arena
-from onboard.obstruction.world import ObstructionScene, RobotPose, resting_pose
+from onboard.obstruction.world import ObstructionScene, resting_pose
 from sim_hw.execute import execute_plan
 
 ARENA = Arena.corridor(1.2, 0.3, arena_width_m=0.5)
@@ -29,7 +30,7 @@ def scene() -> ObstructionScene:
         "test-two",
         ARENA,
         (resting_pose(BOX, 0.0, 0.04), resting_pose(SMALL, 0.05, -0.09)),
-        (RobotPose(-0.45, 0.0, 0.0),),
+        (Pose2D(-0.45, 0.0, 0.0),),
     )
 
 

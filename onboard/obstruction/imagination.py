@@ -33,9 +33,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckSpec, drive
+from onboard.geometry import Pose2D
 from onboard.obstruction.actions import PushAction
 from onboard.obstruction.utility import Reachability, UtilityEvaluator, WidestPath
-from onboard.obstruction.world import ObstructionScene, PlacedObject, RobotPose, build_scene
+from onboard.obstruction.world import ObstructionScene, PlacedObject, build_scene
 from onboard.physics import PhysicsConfig, PhysicsWorld
 
 __all__ = [
@@ -59,7 +60,7 @@ class ImaginedState:
 
     positions_m: tuple[tuple[float, float, float], ...]
     orientations_xyzw: tuple[tuple[float, float, float, float], ...]
-    robot: RobotPose
+    robot: Pose2D
 
     def placed(self, scene: ObstructionScene) -> list[PlacedObject]:
         return [
@@ -106,7 +107,7 @@ class Imagination:
                 self.scene.name,
                 self.scene.arena,
                 self.scene.objects,
-                (RobotPose(*_PARK_XY_M, 0.0),),
+                (Pose2D(*_PARK_XY_M, 0.0),),
             )
             built = build_scene(self._world, parked, robot=self.robot_spec)
             self._objects = built.object_ids
@@ -145,7 +146,7 @@ class Imagination:
         state: ImaginedState,
         action: PushAction,
         footprints: list[np.ndarray] | None = None,
-    ) -> RobotPose:
+    ) -> Pose2D:
         """Where the robot starts a push: behind the footprint, facing the push.
         ``footprints`` (of ``state``) saves recomputing them when the caller has them."""
         if footprints is None:
@@ -159,11 +160,11 @@ class Imagination:
         mid = 0.5 * float(across.max() + across.min())
         back = float(along.min()) - APPROACH_GAP_M - self.robot_spec.body_radius_m
         lateral = mid + action.offset * width
-        return RobotPose(nx * back + tx * lateral, ny * back + ty * lateral, math.atan2(ny, nx))
+        return Pose2D(nx * back + tx * lateral, ny * back + ty * lateral, math.atan2(ny, nx))
 
     def approach(
         self, state: ImaginedState, action: PushAction, *, with_path: bool = False
-    ) -> tuple[RobotPose, Reachability]:
+    ) -> tuple[Pose2D, Reachability]:
         """The push's approach pose and whether (and how far, by which path) the robot
         can drive there from where it is without touching anything."""
         polys = self.footprints(state)
@@ -235,5 +236,5 @@ def read_state(client: int, object_ids: Sequence[int], robot_body_id: int) -> Im
     return ImaginedState(
         tuple(tuple(float(v) for v in pp) for pp, _ in poses),
         tuple(tuple(float(v) for v in q) for _, q in poses),
-        RobotPose(float(rpos[0]), float(rpos[1]), float(ryaw)),
+        Pose2D(float(rpos[0]), float(rpos[1]), float(ryaw)),
     )  # type: ignore[arg-type]

@@ -28,6 +28,7 @@ import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckBody, EPuckSpec, build_epuck
 from onboard.errors import ConfigError
+from onboard.geometry import Pose2D
 from onboard.objects import ObjectSpec, build_body
 from onboard.obstruction.utility import Arena, footprint
 from onboard.physics import PhysicsWorld
@@ -37,20 +38,12 @@ __all__ = [
     "BuiltScene",
     "ObstructionScene",
     "PlacedObject",
-    "RobotPose",
     "build_scene",
     "resting_pose",
 ]
 
 WALL_HEIGHT_M = 0.1
 _BOUND_THICKNESS_M = 0.05
-
-
-@dataclass(frozen=True)
-class RobotPose:
-    x_m: float
-    y_m: float
-    yaw_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -99,7 +92,7 @@ class ObstructionScene:
     name: str
     arena: Arena
     objects: tuple[PlacedObject, ...]
-    robots: tuple[RobotPose, ...] = (RobotPose(-0.4, 0.0, 0.0),)
+    robots: tuple[Pose2D, ...] = (Pose2D(-0.4, 0.0, 0.0),)
     description: str = ""
 
     def footprints(self) -> list[np.ndarray]:
@@ -141,7 +134,7 @@ class ObstructionScene:
                 name=str(d["name"]),
                 arena=arena,
                 objects=tuple(PlacedObject.from_dict(o) for o in d["objects"]),
-                robots=tuple(RobotPose(*map(float, r)) for r in d.get("robots", [])),
+                robots=tuple(Pose2D(*map(float, r)) for r in d.get("robots", [])),
                 description=str(d.get("description", "")),
             )
         except (KeyError, TypeError, ValueError) as exc:
