@@ -1,7 +1,10 @@
-"""The ``onboard`` command line (names fixed by DESIGN.md, "Command-line surface").
+"""The ``onboard`` command line: ``recall``, ``plan`` and ``bench`` (see README,
+"Commands"; the names are the user interface, scripts depend on them).
 
 Commands print human progress on stderr; with ``--json`` exactly one JSON document goes
-to stdout.
+to stdout; errors are one line naming the input (:mod:`onboard.console`). A command
+only maps its options to the library's requests and prints the results: planning is
+:class:`onboard.obstruction.session.PlanningSession`.
 """
 
 from __future__ import annotations
@@ -11,21 +14,14 @@ import importlib
 import json
 import os
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from onboard import __version__
 from onboard.bench import BENCHMARKS
-from onboard.errors import ConfigError, OnboardError
-
-
-def emit_json(doc: Any) -> None:
-    """Write one machine-readable JSON document to stdout."""
-    json.dump(doc, sys.stdout, indent=2, sort_keys=False)
-    sys.stdout.write("\n")
-    sys.stdout.flush()
+from onboard.console import emit_json, run_command
+from onboard.errors import ConfigError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -125,137 +121,156 @@ def _writable(path: str | None, what: str) -> None:
         raise OutputError(f"cannot write the {what} into {parent}", subject=path)
 
 
-def _cmd_plan(args: argparse.Namespace) -> int:
-    from onboard.obstruction.plan import (
-        DIRECTION_NAMES,
-        check_budget,
-        draw_plan,
-        load_scene,
-        plan_scene,
-    )
+# The planning request's fields as `onboard plan` names them.
+_PLAN_FLAGS = {
+    "algo": "--algo",
+    "memory": "--memory",
+    "budget_s": "--budget-s",
+    "iterations": "--iterations",
+    "budget_m": "--budget-m",
+    "min_recall_q": "--min-recall-q",
+    "remember_into": "--remember",
+    "remember_mode": "--remember-mode",
+}
 
-    check_budget(args.budget_s, args.iterations)
-    if not 0.0 <= args.min_recall_q <= 1.0:
-        raise ConfigError(
-            f"must be in [0, 1], got {args.min_recall_q}",
-            subject="--min-recall-q",
-            hint="0 recalls every memory, 1 only exact ones",
+
+def _load_memories(args: argparse.Namespace, session: Any) -> tuple[Any, Any]:
+    """The memory to recall from (--memory, ebtts only) and the one to remember into
+    (--remember: added to, never replaced by what --memory holds; it may be that file)."""
+    from onboard.obstruction.experience import ExperienceMemory
+
+    recall_from = None
+    if args.memory and args.algo == "ebtts":
+        recall_from = ExperienceMemory.load(args.memory)
+    elif args.memory:
+        print(f"onboard: --memory is only used by --algo ebtts, not {args.algo}", file=sys.stderr)
+    keep = None
+    if args.remember:
+        same = (
+            recall_from is not None
+            and Path(args.remember).resolve() == Path(args.memory).resolve()
         )
+        if same:
+            keep = recall_from
+        elif Path(args.remember).exists():
+            keep = ExperienceMemory.load(args.remember)
+        else:
+            keep = session.empty_memory()
+    return recall_from, keep
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from onboard.obstruction.plan import load_scene
+    from onboard.obstruction.session import PlanningSession, PlanRequest, PlanRequestError
+
     for path, what in ((args.out, "plan"), (args.png, "picture"), (args.remember, "memory")):
         _writable(path, what)
     scene = load_scene(args.scenario, args.scenarios)
-    experience = recall_memory = keep_memory = rrvs = None
-    root_recall = None
-    probe_s = 0.0
-    if (args.memory and args.algo == "ebtts") or args.remember:
-        from onboard.obstruction.ebtts import SceneRRVs, closest_memory, empty_memory, provider
-        from onboard.obstruction.experience import ExperienceMemory
-        from onboard.recall.model import load_model
+    try:
+        model = None
+        if (args.memory and args.algo == "ebtts") or args.remember:
+            from onboard.recall.model import load_model
 
-        rrvs = SceneRRVs(load_model(args.models))
-        if args.memory and args.algo == "ebtts":
-            recall_memory = ExperienceMemory.load(args.memory)
-        if args.remember:  # added to, never replaced by what --memory holds
-            same = (
-                recall_memory is not None
-                and Path(args.remember).resolve() == Path(args.memory).resolve()
+            model = load_model(args.models)
+        session = PlanningSession(model)
+        memory, keep = _load_memories(args, session)
+        result = session.plan(
+            PlanRequest(
+                scene=scene,
+                algo=args.algo,
+                budget_s=args.budget_s,
+                iterations=args.iterations,
+                seed=args.seed,
+                budget_m=args.budget_m,
+                stop_on_goal=args.stop_on_goal,
+                memory=memory,
+                min_recall_q=args.min_recall_q,
+                remember_into=keep,
+                remember_mode=args.remember_mode,
+                memory_id=scene.name,
             )
-            if same:
-                keep_memory = recall_memory
-            elif Path(args.remember).exists():
-                keep_memory = ExperienceMemory.load(args.remember)
-            else:
-                keep_memory = empty_memory(rrvs.model)
-        t0 = time.perf_counter()
-        for o in scene.objects:  # probed once, before the search's budget starts
-            rrvs.rrv(o)
-        probe_s = time.perf_counter() - t0
-        if recall_memory is not None:
-            experience = provider(recall_memory, scene, rrvs, min_quality=args.min_recall_q)
-            root_recall = closest_memory(recall_memory, scene, rrvs, min_quality=args.min_recall_q)
-    elif args.memory:
-        print(f"onboard: --memory is only used by --algo ebtts, not {args.algo}", file=sys.stderr)
-    tree: dict | None = {} if args.remember else None
-    doc, before, after = plan_scene(
-        scene,
-        algo=args.algo,
-        budget_s=args.budget_s,
-        iterations=args.iterations,
-        seed=args.seed,
-        experience=experience,
-        budget_m=args.budget_m,
-        tree=tree,
-        stop_on_goal=args.stop_on_goal,
-    )
-    doc["probe_s"] = round(probe_s, 3)
-    if root_recall is not None:
-        doc["root_recall"] = root_recall
-    if keep_memory is not None:
-        from onboard.obstruction.ebtts import remember_plan
-
-        doc["remembered"] = remember_plan(
-            keep_memory, scene, tree, doc, rrvs, mode=args.remember_mode, memory_id=scene.name
         )
-        keep_memory.save(args.remember)
+    except PlanRequestError as exc:
+        raise ConfigError(
+            exc.what,
+            subject=_PLAN_FLAGS.get(exc.field, exc.field),
+            hint=exc.hint or ("give --memory FILE" if exc.field == "memory" else ""),
+        ) from None
+    if keep is not None:
+        keep.save(args.remember)
+    doc = result.to_dict()
     if args.out:
         Path(args.out).write_text(json.dumps(doc, indent=1) + "\n")
     if args.png:
+        from onboard.obstruction.drawing import draw_plan
+
         draw_plan(
             scene,
-            before,
-            after,
+            result.initial_state,
+            result.predicted_state,
             args.png,
-            title=f"{scene.name}: {args.algo}, {_plural(len(doc['actions']), 'push')}",
+            title=f"{scene.name}: {args.algo}, {_plural(len(result.actions), 'push')}",
             actions=doc["actions"],
         )
     if args.json:
         emit_json(doc)
         return 0
-    st = doc["stats"]
+    _print_plan(result, args)
+    return 0
+
+
+def _print_plan(result: Any, args: argparse.Namespace) -> None:
+    st = result.stats
     print(
-        f"{scene.name}: {args.algo} {'reaches' if doc['reaches_goal'] else 'does not reach'} "
-        f"the goal, utility {doc['initial_utility']:.2f} → {doc['predicted_utility']:.2f}, "
-        f"{_plural(len(doc['actions']), 'push')} ({doc['resources_used_m']:.2f} of "
-        f"{args.budget_m:g} m); {doc['imagined_pushes']} imagined in {st['elapsed_s']:.1f} s"
+        f"{result.scene.name}: {args.algo} "
+        f"{'reaches' if result.reaches_goal else 'does not reach'} "
+        f"the goal, utility {result.initial_utility:.2f} → {result.predicted_utility:.2f}, "
+        f"{_plural(len(result.actions), 'push')} ({result.resources_used_m:.2f} of "
+        f"{args.budget_m:g} m); {result.imagined_pushes} imagined in {st.elapsed_s:.1f} s"
     )
-    if probe_s:
-        print(f"  objects probed before the search: {len(scene.objects)} in {probe_s:.1f} s")
-    if root_recall is not None:
-        if root_recall["memory_id"] is None:
+    if result.probe_s:
+        print(
+            f"  objects probed before the search: {len(result.scene.objects)} in "
+            f"{result.probe_s:.1f} s"
+        )
+    recall = result.recall
+    if recall is not None:
+        if recall.memory_id is None:
             print("  memory: empty, nothing recalled")
-        elif root_recall["recalled"]:
-            print(f"  recalls memory {root_recall['memory_id']} (q {root_recall['q']:.2f})")
+        elif recall.recalled:
+            print(f"  recalls memory {recall.memory_id} (q {recall.q:.2f})")
         else:
             print(
-                f"  recalls nothing: the closest memory, {root_recall['memory_id']}, has "
-                f"q {root_recall['q']:.2f} < {args.min_recall_q:g}"
+                f"  recalls nothing: the closest memory, {recall.memory_id}, has "
+                f"q {recall.q:.2f} < {args.min_recall_q:g}"
             )
-    if st["first_solution_iteration"] is not None:
+    if st.first_solution_iteration is not None:
         print(
-            f"  first solution at iteration {st['first_solution_iteration']} "
-            f"({st['first_solution_s']:.2f} s)"
+            f"  first solution at iteration {st.first_solution_iteration} "
+            f"({st.first_solution_s:.2f} s)"
         )
-    for a in doc["actions"]:
+    for a in result.actions:
+        oid = result.scene.objects[a.object_index].spec.object_id
         print(
-            f"  push {a['object_id']} towards {DIRECTION_NAMES[a['direction']]} at "
-            f"{a['offset']:+.1f} of its face for {a['duration_s']:g} s"
+            f"  push {oid} towards {a.direction_name} at "
+            f"{a.offset:+.1f} of its face for {a.duration_s:g} s"
         )
     if args.remember:
-        if not doc["reaches_goal"]:
+        if not result.reaches_goal:
             print(f"  remembered nothing in {args.remember}: no solution")
-        elif doc["remembered"]:
-            print(f"  remembered in {args.remember}: {', '.join(doc['remembered'])}")
+        elif result.remembered:
+            print(f"  remembered in {args.remember}: {', '.join(result.remembered)}")
         else:
             print(
                 f"  remembered nothing in {args.remember}: every scene of the plan is "
                 "within the retention threshold of a memory held there"
             )
-    return 0
 
 
 def _add_plan(commands: argparse._SubParsersAction) -> None:
     from onboard.obstruction.experience import DEFAULT_RECALL_Q
     from onboard.paths import models_dir, scenarios_dir
+    from onboard.planning import ALGORITHMS
 
     p = commands.add_parser(
         "plan",
@@ -287,7 +302,7 @@ def _add_plan(commands: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--algo",
         default="tts",
-        choices=["uct", "tts", "ebtts"],
+        choices=ALGORITHMS,
         help="plain UCT, Transplanted Tree Search, or TTS biased by experience (needs "
         "--memory); default %(default)s",
     )
@@ -420,13 +435,4 @@ def _add_recall(commands: argparse._SubParsersAction) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except OnboardError as exc:
-        print(f"onboard: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("onboard: interrupted", file=sys.stderr)
-        return 130
+    return run_command(build_parser(), argv)

@@ -1,4 +1,6 @@
-"""The ``sim-hw`` command line (names fixed by DESIGN.md, "Command-line surface")."""
+"""The ``sim-hw`` command line: ``selftest``, ``dataset``, ``scenarios``, ``execute``
+(see README, "Commands"; the names are the user interface, scripts depend on them).
+Output and errors as :mod:`onboard.console` prints them."""
 
 from __future__ import annotations
 
@@ -8,8 +10,7 @@ import sys
 from collections.abc import Sequence
 
 from onboard import __version__
-from onboard.cli import emit_json
-from onboard.errors import OnboardError
+from onboard.console import emit_json, run_command
 from onboard.objects import SET_NAMES
 
 _EXAMPLES_DATASET = """examples:
@@ -139,7 +140,7 @@ def _push_line(push: dict) -> str:
 def _cmd_execute(args: argparse.Namespace) -> int:
 
     from onboard.errors import ConfigError
-    from onboard.obstruction.plan import load_scene, read_plan, replay_plan
+    from onboard.obstruction.plan import load_scene, plan_actions, read_plan
     from sim_hw.execute import execute_plan
     from sim_hw.scenarios import scenario, scenario_names
 
@@ -157,7 +158,7 @@ def _cmd_execute(args: argparse.Namespace) -> int:
     predicted = plan.get("predicted_utility")
     report = execute_plan(
         scene,
-        replay_plan(scene, plan, source=args.plan),
+        plan_actions(scene, plan, source=args.plan),
         predicted_utility=float(predicted) if isinstance(predicted, int | float) else None,
     )
     if args.json:
@@ -279,12 +280,4 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except OnboardError as exc:
-        print(f"sim-hw: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("sim-hw: interrupted", file=sys.stderr)
-        return 130
+    return run_command(build_parser(), argv)

@@ -9,12 +9,14 @@ from pathlib import Path
 
 import pytest
 
+from onboard.errors import ConfigError
 from onboard.geometry import Pose2D
 from onboard.objects import box_spec
 from onboard.obstruction.actions import PushAction
 from onboard.obstruction.domain import ObstructionDomain
 from onboard.obstruction.imagination import Imagination
-from onboard.obstruction.plan import load_scene, plan_scene, replay_plan
+from onboard.obstruction.plan import load_scene, plan_actions
+from onboard.obstruction.session import PlanningSession, PlanRequest
 from onboard.obstruction.utility import Arena
 from onboard.obstruction.world import ObstructionScene, resting_pose
 from sim_hw.execute import execute_plan
@@ -77,11 +79,51 @@ def test_domain_keys_quantise_poses_and_unreachable_pushes_are_noops(scene):
 
 
 def test_a_seeded_plan_with_an_iteration_budget_is_reproducible(scene):
-    a, _, end_a = plan_scene(scene, algo="tts", budget_s=None, iterations=12, seed=3)
-    b, _, end_b = plan_scene(scene, algo="tts", budget_s=None, iterations=12, seed=3)
-    assert a["actions"] == b["actions"] and end_a == end_b
-    assert a["stats"]["iterations"] == b["stats"]["iterations"] == 12
-    assert a["stats"]["nodes"] == b["stats"]["nodes"]
+    request = PlanRequest(scene=scene, algo="tts", budget_s=None, iterations=12, seed=3)
+    a = PlanningSession().plan(request)
+    b = PlanningSession().plan(request)
+    assert a.actions == b.actions and a.predicted_state == b.predicted_state
+    assert a.stats.iterations == b.stats.iterations == 12
+    assert a.stats.nodes == b.stats.nodes
+    assert a.to_dict()["actions"] == b.to_dict()["actions"]
+
+
+def test_a_time_budget_is_measured_on_the_sessions_clock(scene):
+    """A clock that never moves never ends a time budget: only the iterations do."""
+    from onboard.clock import ManualClock
+
+    request = PlanRequest(scene=scene, algo="tts", budget_s=1e-9, iterations=5, seed=0)
+    result = PlanningSession(clock=ManualClock()).plan(request)
+    assert result.stats.iterations == 5 and result.wall_s == 0.0
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"budget_s": None, "iterations": None}, "budget_s"),
+        ({"budget_s": float("nan")}, "budget_s"),
+        ({"iterations": 0}, "iterations"),
+        ({"budget_m": -1.0}, "budget_m"),
+        ({"min_recall_q": 1.5}, "min_recall_q"),
+        ({"algo": "astar"}, "algo"),
+        ({"algo": "ebtts"}, "memory"),
+        ({"remember_mode": "all"}, "remember_mode"),
+    ],
+)
+def test_a_bad_plan_request_names_its_field(scene, change, field):
+    from onboard.obstruction.session import PlanRequestError
+
+    with pytest.raises(PlanRequestError) as err:
+        PlanningSession().plan(PlanRequest(scene=scene, **{"iterations": 1, **change}))
+    assert err.value.field == field
+
+
+def test_remembering_without_a_recall_model_is_refused(scene):
+    from onboard.obstruction.session import PlanRequestError
+
+    session = PlanningSession()
+    with pytest.raises(PlanRequestError, match="recall model"):
+        session.empty_memory()
 
 
 def test_plan_cli_prints_the_plan_and_draws_it(scene, tmp_path):
@@ -126,7 +168,7 @@ def test_unknown_scenario_names_the_file_and_the_known_ones(tmp_path):
 
 def test_execution_drives_to_the_approach_pose_and_pushes(scene):
     plan = {"actions": [{"object_index": 0, "direction": 0, "offset": 0.3, "duration_s": 2.0}]}
-    rep = execute_plan(scene, replay_plan(scene, plan))
+    rep = execute_plan(scene, plan_actions(scene, plan))
     (push,) = rep.pushes
     assert push["reachable"] and push["arrived"]
     assert push["approach_error_m"] < 0.02
@@ -134,8 +176,8 @@ def test_execution_drives_to_the_approach_pose_and_pushes(scene):
 
 
 def test_a_plan_that_does_not_fit_the_scene_is_rejected(scene):
-    with pytest.raises(Exception, match="does not fit"):
-        replay_plan(
+    with pytest.raises(ConfigError, match="object_index 7 does not fit the scene: it has 2 objects"):
+        plan_actions(
             scene,
             {"actions": [{"object_index": 7, "direction": 0, "offset": 0.0, "duration_s": 1.0}]},
         )
@@ -198,27 +240,35 @@ def test_the_exported_scenarios_in_models_are_the_suite(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def rrvs():
-    """Scene RRVs with the shipped recall model, shared so each object is probed once."""
-    from onboard.obstruction.ebtts import SceneRRVs
+def session():
+    """A planning session with the shipped recall model, shared so that each object is
+    probed once."""
     from onboard.recall.model import load_model
 
-    return SceneRRVs(load_model(Path(__file__).resolve().parents[1] / "models"))
+    return PlanningSession(load_model(Path(__file__).resolve().parents[1] / "models"))
 
 
-def test_a_solved_scene_is_remembered_and_recalled_for_a_similar_one(tmp_path, rrvs):
-    from onboard.obstruction.ebtts import empty_memory, provider, root_action_stats
+@pytest.fixture(scope="module")
+def rrvs(session):
+    return session.rrvs
+
+
+def test_a_solved_scene_is_remembered_and_recalled_for_a_similar_one(tmp_path, session, rrvs):
+    from onboard.obstruction.ebtts import provider
     from onboard.obstruction.ebtts import scene_key as key_of
     from sim_hw.scenarios import scenario
 
-    memory = empty_memory(rrvs.model)
+    memory = session.empty_memory()
     one = scenario("one-box")
-    tree: dict = {}
-    doc, _, _ = plan_scene(one, algo="tts", budget_s=None, iterations=15, seed=0, tree=tree)
-    assert doc["reaches_goal"]
-    stats = root_action_stats(tree)
+    result = session.plan(
+        PlanRequest(
+            scene=one, algo="tts", budget_s=None, iterations=15, seed=0,
+            remember_into=memory, remember_mode="root", memory_id="one-box",
+        )
+    )  # fmt: skip
+    assert result.reaches_goal and result.remembered == ("one-box#0",)
+    stats = memory["one-box#0"].action_stats
     assert stats and all(v >= 1 and 0.0 <= r <= 1.0 for v, r in stats.values())
-    assert memory.add_solved(key_of(one, rrvs), stats)
     assert not memory.add_solved(key_of(one, rrvs), stats)  # a duplicate is not retained
     path = memory.save(tmp_path / "mem.json")
     offset = scenario("box-offset")
@@ -282,48 +332,53 @@ def test_the_seed_experience_memory_loads_and_recalls_a_suite_scenario(rrvs):
     assert best is not None and q > 0.9
 
 
-def test_a_remembered_plan_transfers_to_look_alike_objects(tmp_path, rrvs):
+def test_a_remembered_plan_transfers_to_look_alike_objects(tmp_path, session, rrvs):
     """The knowledge transfer of thesis §3.1: two-boxes solved once, its solution's
     scenes remembered; lookalike (every object replaced by one that responds alike) is
     then solved with a fraction of TTS's imagined pushes."""
-    from onboard.obstruction.ebtts import empty_memory, provider, remember_plan
+    from onboard.obstruction.ebtts import remember_plan
     from onboard.obstruction.experience import ExperienceMemory
     from sim_hw.scenarios import scenario
 
-    memory = empty_memory(rrvs.model)
+    memory = session.empty_memory()
     original = scenario("two-boxes")
-    tree: dict = {}
-    doc, _, _ = plan_scene(original, algo="tts", budget_s=None, iterations=120, seed=0, tree=tree)
-    assert doc["reaches_goal"]
-    kept = remember_plan(memory, original, tree, doc, rrvs, memory_id="two-boxes")
-    assert kept == [f"two-boxes#{k}" for k in range(len(doc["actions"]))]
-    for k, action in enumerate(doc["actions"]):  # each scene keeps the plan's move at 1
-        assert memory[f"two-boxes#{k}"].action_stats[action["name"]].mean_reward == 1.0
+    first = session.plan(
+        PlanRequest(
+            scene=original, algo="tts", budget_s=None, iterations=120, seed=0,
+            remember_into=memory, memory_id="two-boxes", include_tree=True,
+        )
+    )  # fmt: skip
+    assert first.reaches_goal
+    assert first.remembered == tuple(f"two-boxes#{k}" for k in range(len(first.actions)))
+    for k, action in enumerate(first.actions):  # each scene keeps the plan's move at 1
+        assert memory[f"two-boxes#{k}"].action_stats[action.name].mean_reward == 1.0
     # Offering the same plan again retains nothing.
-    assert remember_plan(memory, original, tree, doc, rrvs, memory_id="again") == []
+    again_kept = remember_plan(
+        memory, original, first.tree, first.actions, rrvs, reaches_goal=True, memory_id="again"
+    )
+    assert again_kept == []
     memory = ExperienceMemory.load(memory.save(tmp_path / "memory.json"))  # persists
     lookalike = scenario("lookalike")
-    exp = provider(memory, lookalike, rrvs)
     pushes = {}
     for algo in ("tts", "ebtts"):
-        plan, _, _ = plan_scene(
-            lookalike,
-            algo=algo,
-            budget_s=None,
-            iterations=300,
-            seed=0,
-            experience=exp,
-            stop_on_goal=True,
-        )
-        assert plan["reaches_goal"], algo
-        pushes[algo] = plan["imagined_pushes"]
+        plan = session.plan(
+            PlanRequest(
+                scene=lookalike, algo=algo, budget_s=None, iterations=300, seed=0,
+                memory=memory, stop_on_goal=True,
+            )
+        )  # fmt: skip
+        assert plan.reaches_goal, algo
+        pushes[algo] = plan.imagined_pushes
     assert pushes["ebtts"] * 5 <= pushes["tts"], pushes
-    again, _, _ = plan_scene(
-        lookalike, algo="ebtts", budget_s=None, iterations=300, seed=0, experience=exp,
-        stop_on_goal=True,
+    assert plan.recall is not None and plan.recall.recalled and plan.recall.q > 0.9
+    again = session.plan(
+        PlanRequest(
+            scene=lookalike, algo="ebtts", budget_s=None, iterations=300, seed=0,
+            memory=memory, stop_on_goal=True,
+        )
     )  # fmt: skip
-    assert again["imagined_pushes"] == pushes["ebtts"]  # seeded EBTTS is reproducible
-    assert [a["name"] for a in again["actions"]] == [a["name"] for a in plan["actions"]]
+    assert again.imagined_pushes == pushes["ebtts"]  # seeded EBTTS is reproducible
+    assert again.actions == plan.actions
 
 
 def test_the_benchmark_table_shows_every_algorithm_and_what_ebtts_recalled():

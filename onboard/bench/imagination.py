@@ -96,7 +96,7 @@ def _bench_object(spec, config, runs: list[int] | None, repeat: int, bar) -> dic
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from onboard.cli import emit_json
+    from onboard.console import emit_json
     from onboard.errors import ConfigError
     from onboard.objects import catalogue
     from onboard.protocol import ProtocolConfig

@@ -44,9 +44,9 @@ from pathlib import Path
 from typing import Any
 
 from onboard.bench import add_parser
+from onboard.planning import ALGORITHMS
 
 __all__ = [
-    "ALGOS",
     "format_header",
     "format_row",
     "format_summary",
@@ -56,7 +56,6 @@ __all__ = [
     "summarise",
 ]
 
-ALGOS: tuple[str, ...] = ("uct", "tts", "ebtts")
 _DOC_HINT = "write one with `onboard bench obstruction --json > FILE`"
 
 
@@ -105,7 +104,7 @@ def markdown_table(doc: dict[str, Any]) -> str:
     EBTTS recalled for the scene (q)."""
     rows = doc["rows"]
     executed = doc.get("executed", True)  # documents from before the key were executed
-    algos = [a for a in ALGOS if any(r["algo"] == a for r in rows)]
+    algos = [a for a in ALGORITHMS if any(r["algo"] == a for r in rows)]
     cells: dict[tuple[str, float], dict[str, dict[str, Any]]] = {}
     for r in rows:
         cells.setdefault((r["scenario"], r["budget_s"]), {})[r["algo"]] = r
@@ -221,14 +220,14 @@ def _check_options(args: argparse.Namespace) -> tuple[list[str], list[float], li
             hint="0 recalls every memory, 1 only exact ones",
         )
     algos = list(dict.fromkeys(_split(args.algos)))
-    unknown = [a for a in algos if a not in ALGOS]
+    unknown = [a for a in algos if a not in ALGORITHMS]
     if not algos or unknown:
         raise ConfigError(
             f"unknown algorithm {', '.join(map(repr, unknown))}"
             if unknown
             else "no algorithm given",
             subject="--algos",
-            hint=f"comma-separated, from {', '.join(ALGOS)}",
+            hint=f"comma-separated, from {', '.join(ALGORITHMS)}",
         )
     sdir = Path(args.scenarios)
     known = sorted(p.stem for p in sdir.glob("*.json"))
@@ -257,15 +256,9 @@ def run(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from onboard.cli import emit_json
-    from onboard.obstruction.ebtts import (
-        SceneRRVs,
-        closest_memory,
-        empty_memory,
-        provider,
-        remember_plan,
-    )
-    from onboard.obstruction.plan import load_scene, plan_scene
+    from onboard.console import emit_json
+    from onboard.obstruction.plan import load_scene
+    from onboard.obstruction.session import PlanningSession, PlanRequest
     from onboard.recall.model import load_model
 
     execute = args.execute
@@ -274,22 +267,23 @@ def run(args: argparse.Namespace) -> int:
         execute = False
     sdir = Path(args.scenarios)
     scenes = {n: load_scene(n, sdir) for n in names}
-    rrvs = SceneRRVs(load_model(args.models))
+    session = PlanningSession(load_model(args.models))
     # Solve every scenario once with TTS to learn from (leave-one-out memories).
     learnt: dict[str, Any] = {}  # scenario → its own memory (its solution's scenes)
     if "ebtts" in algos:
         for n in tqdm(names, desc="memories", file=sys.stderr):
-            tree: dict = {}
-            doc, _, _ = plan_scene(
-                scenes[n],
-                algo="tts",
-                budget_s=args.memory_budget_s,
-                seed=10_000,
-                tree=tree,
-                stop_on_goal=False,
+            own = session.empty_memory()
+            session.plan(
+                PlanRequest(
+                    scene=scenes[n],
+                    algo="tts",
+                    budget_s=args.memory_budget_s,
+                    seed=10_000,
+                    remember_into=own,
+                    remember_mode=args.memory,
+                    memory_id=n,
+                )
             )
-            own = empty_memory(rrvs.model)
-            remember_plan(own, scenes[n], tree, doc, rrvs, mode=args.memory, memory_id=n)
             if len(own):
                 learnt[n] = own
     rows = []
@@ -301,7 +295,7 @@ def run(args: argparse.Namespace) -> int:
             scene = scenes[n]
             scene_file = tmp / f"{n}.json"
             scene_file.write_text(json.dumps(scene.to_dict()))
-            memory = empty_memory(rrvs.model)
+            memory = session.empty_memory()
             recalled_from = []
             for other, own in learnt.items():
                 if other == n:
@@ -309,33 +303,32 @@ def run(args: argparse.Namespace) -> int:
                 for m in own.memories:
                     if memory.add_solved(m.key, m.action_stats, memory_id=m.memory_id):
                         recalled_from.append(m.memory_id)
-            exp = (
-                provider(memory, scene, rrvs, min_quality=args.min_recall_q)
-                if "ebtts" in algos
-                else None
-            )
             root_recall = None
-            if exp is not None and len(memory):
-                root_recall = closest_memory(memory, scene, rrvs, min_quality=args.min_recall_q)
+            if "ebtts" in algos and len(memory):
+                session.describe(scene)  # outside every budget
+                root_recall = session.recall(scene, memory, min_recall_q=args.min_recall_q)
             for budget in budgets:
                 for algo in algos:
                     solved, pushes, executed = 0, [], []
                     for seed in range(args.seeds):
-                        doc, _, _ = plan_scene(
-                            scene,
-                            algo=algo,
-                            budget_s=budget,
-                            seed=seed,
-                            experience=exp,
-                            stop_on_goal=True,
+                        result = session.plan(
+                            PlanRequest(
+                                scene=scene,
+                                algo=algo,
+                                budget_s=budget,
+                                seed=seed,
+                                memory=memory,
+                                min_recall_q=args.min_recall_q,
+                                stop_on_goal=True,
+                            )
                         )
                         bar.update(1)
-                        if not doc["reaches_goal"]:
+                        if not result.reaches_goal:
                             continue
                         solved += 1
-                        pushes.append(doc["imagined_pushes"])
+                        pushes.append(result.imagined_pushes)
                         if execute:
-                            u = _execute(scene_file, doc, tmp)
+                            u = _execute(scene_file, result.to_dict(), tmp)
                             if u is not None:
                                 executed.append(u)
                     rows.append(
@@ -350,7 +343,11 @@ def run(args: argparse.Namespace) -> int:
                             "executed_utility": executed,
                             "executed_passable": sum(u >= 1.0 for u in executed),
                             "memories": recalled_from if algo == "ebtts" else [],
-                            "root_recall": root_recall if algo == "ebtts" else None,
+                            "root_recall": (
+                                root_recall.to_dict()
+                                if algo == "ebtts" and root_recall is not None
+                                else None
+                            ),
                         }
                     )
     bar.close()
@@ -425,7 +422,7 @@ def _fmt(x: float | None, spec: str = ".2f") -> str:
 def format_summary(summary: dict[str, Any], *, executed: bool) -> list[str]:
     """The summary (:func:`summarise`) as readable lines, without the per-case list."""
     lines = []
-    for algo in ALGOS:
+    for algo in ALGORITHMS:
         s = summary.get(algo)
         if s is None:
             continue
@@ -588,8 +585,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--algos",
-        default=",".join(ALGOS),
-        help=f"comma-separated algorithms, from {', '.join(ALGOS)} (default all three)",
+        default=",".join(ALGORITHMS),
+        help=f"comma-separated algorithms, from {', '.join(ALGORITHMS)} (default all three)",
     )
     p.add_argument(
         "--seeds",

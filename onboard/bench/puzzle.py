@@ -29,8 +29,8 @@ import time
 from typing import Any
 
 from onboard.errors import ConfigError
+from onboard.planning.algorithms import ALGORITHMS
 
-ALGORITHMS = ("uct", "tts", "ebtts")
 DEFAULT_DEPTHS = (8, 12, 16, 20)
 MEMORY_ITERATIONS = 20_000  # per memory puzzle; TTS solves depth <= 20 well within it
 
@@ -207,12 +207,12 @@ def _build_memory(args, depths, instances, bar) -> tuple[Any, dict[str, Any]]:
 
 
 def _run_one(algorithm, start, args, budget, seed, memory) -> dict[str, Any]:
-    from onboard.planning import SearchConfig, search
+    from onboard.planning import algorithm_config, search, uses_experience
     from onboard.planning.puzzle import EightPuzzle
 
-    config = SearchConfig(
+    config = algorithm_config(
+        algorithm,
         seed=seed,
-        transpositions=algorithm != "uct",
         stop_on_goal=args.stop_on_goal,
         rollout=args.rollout,
         **({} if args.horizon is None else {"horizon": args.horizon}),
@@ -221,7 +221,7 @@ def _run_one(algorithm, start, args, budget, seed, memory) -> dict[str, Any]:
         EightPuzzle(start, moves=args.moves),
         budget,
         config,
-        experience=memory if algorithm == "ebtts" else None,
+        experience=memory if uses_experience(algorithm) else None,
     )
     st = out.stats
     return {
@@ -448,7 +448,7 @@ def run(args: argparse.Namespace) -> int:
         "instances": per_instance,
     }
     if args.json:
-        from onboard.cli import emit_json
+        from onboard.console import emit_json
 
         emit_json(doc)
     else:

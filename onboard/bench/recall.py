@@ -126,7 +126,7 @@ def _comparison(data_dirs: list[str], seed: int) -> list[dict[str, Any]]:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from onboard.cli import emit_json
+    from onboard.console import emit_json
     from onboard.errors import ConfigError
     from onboard.recall.model import load_model
 

@@ -128,7 +128,7 @@ def _median(xs: list[float], nd: int = 4) -> float | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from onboard.cli import emit_json
+    from onboard.console import emit_json
     from onboard.errors import ConfigError
     from onboard.obstruction.experience import DEFAULT_RETENTION_Q, ExperienceMemory
     from onboard.obstruction.scene import (

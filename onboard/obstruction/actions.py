@@ -112,11 +112,11 @@ class PushAction:
             raise ValueError("offset and duration_s must be numbers") from None
         if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < n_objects:
             raise ValueError(
-                f"object_index {i!r} is not one of the scene's {n_objects} objects "
+                f"object_index {i!r} does not fit the scene: it has {n_objects} objects "
                 f"(0..{n_objects - 1})"
             )
         if isinstance(k, bool) or not isinstance(k, int) or k not in range(N_DIRECTIONS):
-            raise ValueError(f"direction {k!r} is not one of 0..3 (+x, +y, -x, -y)")
+            raise ValueError(f"direction {k!r} does not fit: directions are 0..3 (+x, +y, -x, -y)")
         if not (math.isfinite(offset) and -1.0 <= offset <= 1.0):
             raise ValueError(f"offset {offset} is not a fraction of the face in [-1, 1]")
         if not (math.isfinite(duration) and 0.0 < duration <= MAX_PUSH_DURATION_S):

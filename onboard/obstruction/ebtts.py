@@ -15,10 +15,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
+from onboard.obstruction.actions import PushAction
 from onboard.obstruction.experience import (
     DEFAULT_RECALL_Q,
     ExperienceMemory,
@@ -31,6 +33,7 @@ from onboard.obstruction.world import ObstructionScene
 from onboard.recall.model import RecallModel
 
 __all__ = [
+    "REMEMBER_MODES",
     "SceneRRVs",
     "closest_memory",
     "node_action_stats",
@@ -204,28 +207,28 @@ def remember_plan(
     memory: ExperienceMemory,
     scene: ObstructionScene,
     tree: dict[str, Any],
-    plan: dict[str, Any],
+    actions: Sequence[PushAction],
     rrvs: SceneRRVs,
     *,
+    reaches_goal: bool,
     mode: str = "path",
     memory_id: str | None = None,
 ) -> list[str]:
     """Offer a solved plan's scenes to ``memory``; the ids of the memories retained.
 
-    ``path`` (the default) offers every scene along the plan (:func:`path_memories`);
-    ``root`` only the solved scene with its root statistics, as the thesis. Each scene
-    is retained when it differs enough from the memories held before (the retention
-    rule, :meth:`ExperienceMemory.retains`). With ``memory_id``, the k-th scene offered
-    is named ``{memory_id}#{k}``.
+    ``tree`` is the search's JSON export, ``actions`` its plan; an unsolved plan
+    (``reaches_goal`` false) teaches nothing. ``path`` (the default) offers every scene
+    along the plan (:func:`path_memories`); ``root`` only the solved scene with its root
+    statistics, as the thesis. Each scene is retained when it differs enough from the
+    memories held before (the retention rule, :meth:`ExperienceMemory.retains`). With
+    ``memory_id``, the k-th scene offered is named ``{memory_id}#{k}``.
     """
-    from onboard.obstruction.plan import replay_plan
-
     if mode not in REMEMBER_MODES:
         raise ValueError(f"remember mode must be one of {REMEMBER_MODES}, got {mode!r}")
-    if not plan.get("reaches_goal"):
+    if not reaches_goal:
         return []
     if mode == "path":
-        entries = path_memories(scene, tree, replay_plan(scene, plan), rrvs)
+        entries = path_memories(scene, tree, list(actions), rrvs)
     else:
         entries = [(scene_key(scene, rrvs), root_action_stats(tree))]
     # Each scene is judged against the memories held before this plan, not against the

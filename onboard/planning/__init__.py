@@ -8,11 +8,13 @@ One module per concept:
 - ``graph``: nodes, edges, graph invariants and the JSON tree export;
 - ``selection``: the UCT / EBUCT rules;
 - ``search``: the search loop (UCT on a tree, TTS, EBTTS), budgets and configuration;
+- ``algorithms``: the three algorithms by name and their configurations;
 - ``bfs``: breadth-first search, the exhaustive baseline and test oracle;
 - ``results``: the frozen plan and statistics records;
 - ``puzzle``: the 8-puzzle domain, its instance generator and its experience memory.
 """
 
+from onboard.planning.algorithms import ALGORITHMS, algorithm_config, uses_experience
 from onboard.planning.bfs import breadth_first_search
 from onboard.planning.domain import Domain, Transition, normalised_reward
 from onboard.planning.experience import ExperienceProvider, Recall
@@ -20,6 +22,7 @@ from onboard.planning.results import Plan, SearchOutput, SearchStats, TracePoint
 from onboard.planning.search import Budget, Search, SearchConfig, TransplantRecord, search
 
 __all__ = [
+    "ALGORITHMS",
     "Budget",
     "Domain",
     "ExperienceProvider",
@@ -32,7 +35,9 @@ __all__ = [
     "TracePoint",
     "Transition",
     "TransplantRecord",
+    "algorithm_config",
     "breadth_first_search",
     "normalised_reward",
     "search",
+    "uses_experience",
 ]

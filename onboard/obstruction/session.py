@@ -1,0 +1,353 @@
+"""A planning session: one obstruction scene planned in the imagination, as a library.
+
+What ``onboard plan``, ``onboard bench obstruction`` and the daemon all do, in one place:
+
+1. check the :class:`PlanRequest` (errors name the request's field: ``budget_s``, not a
+   command-line flag; :class:`PlanRequestError` carries the field so a caller can map
+   it to its own option names);
+2. with an experience memory to recall from (EBTTS) or to remember into, describe
+   every object of the scene by its RRV, probing it once in the imagination
+   (:class:`~onboard.obstruction.ebtts.SceneRRVs`; the session keeps the probes, so a
+   long-running caller probes an object once) — outside the search's budget;
+3. recall the memory closest to the scene (thesis §3.1: q(s, m)) and build the
+   planner's experience provider;
+4. search (UCT, TTS or EBTTS, :mod:`onboard.planning`) within the budgets, on the
+   session's clock;
+5. imagine the plan from the start to predict where it leaves the objects;
+6. with ``remember_into``, offer the solved plan's scenes to that memory
+   (:func:`~onboard.obstruction.ebtts.remember_plan`).
+
+The result, :class:`PlanResult`, holds all of it typed; :meth:`PlanResult.to_dict` is
+the plan document (``onboard plan --json``/``--out``; ``sim-hw execute`` reads it).
+
+Every duration is measured on the session's :class:`~onboard.clock.Clock` (the
+system's monotonic clock by default): a daemon on simulated time passes its own, and
+with an iteration budget and a seed nothing read from the clock changes the plan.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from onboard.clock import Clock, Stopwatch, SystemClock
+from onboard.errors import ConfigError
+from onboard.obstruction.actions import PushAction
+from onboard.obstruction.domain import ObstructionDomain
+from onboard.obstruction.ebtts import (
+    REMEMBER_MODES,
+    SceneRRVs,
+    closest_memory,
+    empty_memory,
+    provider,
+    remember_plan,
+)
+from onboard.obstruction.experience import DEFAULT_RECALL_Q, ExperienceMemory
+from onboard.obstruction.imagination import Imagination, ImaginedState
+from onboard.obstruction.plan import PLAN_FORMAT_VERSION
+from onboard.obstruction.world import ObstructionScene
+from onboard.planning import (
+    ALGORITHMS,
+    Budget,
+    SearchConfig,
+    SearchStats,
+    algorithm_config,
+    search,
+    uses_experience,
+)
+from onboard.recall.model import RecallModel
+
+__all__ = [
+    "OBSTRUCTION_SEARCH",
+    "MemoryRecall",
+    "PlanRequest",
+    "PlanRequestError",
+    "PlanResult",
+    "PlanningSession",
+]
+
+# The planner's options for obstructions: rollouts score the node itself (a push is
+# expensive to imagine), and recall-guided expansion, which acts only at recalled
+# nodes, so only in EBTTS.
+OBSTRUCTION_SEARCH = SearchConfig(horizon=0, guided_expansion=True)
+
+
+class PlanRequestError(ConfigError):
+    """A field of a :class:`PlanRequest` is invalid; ``field`` names it."""
+
+    def __init__(self, field_name: str, what: str, *, hint: str = "") -> None:
+        self.field = field_name
+        super().__init__(what, subject=field_name, hint=hint)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlanRequest:
+    """What to plan, with what, and for how long.
+
+    Budgets: ``budget_s`` seconds on the session's clock and/or ``iterations``
+    (whichever ends first; at least one); ``budget_m`` the metres a plan may drive.
+    ``memory`` is recalled from (EBTTS only); ``remember_into`` learns the solution
+    (it may be the same memory), its memories named ``{memory_id}#{k}``.
+    """
+
+    scene: ObstructionScene
+    algo: str = "tts"
+    budget_s: float | None = 5.0
+    iterations: int | None = None
+    seed: int = 0
+    budget_m: float = 3.0
+    stop_on_goal: bool = False
+    memory: ExperienceMemory | None = None
+    min_recall_q: float = DEFAULT_RECALL_Q
+    remember_into: ExperienceMemory | None = None
+    remember_mode: str = "path"
+    memory_id: str | None = None
+    include_tree: bool = False  # the search tree's JSON export in the result
+    search_config: SearchConfig = OBSTRUCTION_SEARCH
+
+    def check(self) -> None:
+        """PlanRequestError naming the first invalid field."""
+        if self.algo not in ALGORITHMS:
+            raise PlanRequestError(
+                "algo", f"unknown algorithm {self.algo!r}", hint=", ".join(ALGORITHMS)
+            )
+        if uses_experience(self.algo) and self.memory is None:
+            raise PlanRequestError(
+                "memory", "ebtts needs an experience memory to recall from"
+            )
+        if self.budget_s is None and self.iterations is None:
+            raise PlanRequestError(
+                "budget_s", "no budget: give a time or an iteration budget (or both)"
+            )
+        if self.budget_s is not None and not (
+            isinstance(self.budget_s, int | float)
+            and math.isfinite(self.budget_s)
+            and self.budget_s > 0
+        ):
+            raise PlanRequestError(
+                "budget_s",
+                f"the time budget must be a positive number of seconds, got {self.budget_s}",
+            )
+        if self.iterations is not None and self.iterations < 1:
+            raise PlanRequestError(
+                "iterations", f"the iteration budget must be at least 1, got {self.iterations}"
+            )
+        if not (math.isfinite(self.budget_m) and self.budget_m > 0):
+            raise PlanRequestError(
+                "budget_m",
+                f"the resource budget must be a positive number of metres, got {self.budget_m}",
+            )
+        if not 0.0 <= self.min_recall_q <= 1.0:
+            raise PlanRequestError(
+                "min_recall_q",
+                f"must be in [0, 1], got {self.min_recall_q}",
+                hint="0 recalls every memory, 1 only exact ones",
+            )
+        if self.remember_mode not in REMEMBER_MODES:
+            raise PlanRequestError(
+                "remember_mode",
+                f"unknown mode {self.remember_mode!r}",
+                hint=", ".join(REMEMBER_MODES),
+            )
+
+    @property
+    def needs_rrvs(self) -> bool:
+        """Whether the scene's objects must be described (probed) for this request."""
+        recalls = self.memory is not None and uses_experience(self.algo)
+        return recalls or self.remember_into is not None
+
+
+@dataclass(frozen=True)
+class MemoryRecall:
+    """The memory closest to the scene as planning starts (thesis §3.1: the best m)."""
+
+    memory_id: str | None  # None when the memory is empty
+    q: float  # q(s, m), rounded to 4 decimals
+    recalled: bool  # q reaches the request's min_recall_q
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"memory_id": self.memory_id, "q": self.q, "recalled": self.recalled}
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A planned scene: the plan, what it is predicted to do, and how it was found."""
+
+    request: PlanRequest = field(repr=False)
+    actions: tuple[PushAction, ...]
+    reaches_goal: bool
+    initial_state: ImaginedState
+    predicted_state: ImaginedState
+    initial_utility: float
+    predicted_utility: float
+    resources_used_m: float
+    imagined_pushes: int  # pushes imagined by the search (not the final replay)
+    stats: SearchStats
+    wall_s: float  # imagination opened to plan replayed, on the session's clock
+    probe_s: float  # describing the objects before the search (0 without a memory)
+    recall: MemoryRecall | None  # with a memory to recall from
+    remembered: tuple[str, ...] | None  # with remember_into: the memories it kept
+    tree: dict[str, Any] | None = field(default=None, repr=False)  # with include_tree
+
+    @property
+    def scene(self) -> ObstructionScene:
+        return self.request.scene
+
+    def to_dict(self) -> dict[str, Any]:
+        """The plan document (format :data:`PLAN_FORMAT_VERSION`)."""
+        rq = self.request
+        objects = rq.scene.objects
+        doc: dict[str, Any] = {
+            "format_version": PLAN_FORMAT_VERSION,
+            "scenario": rq.scene.name,
+            "algo": rq.algo,
+            "seed": rq.seed,
+            "budget_s": rq.budget_s,
+            "iterations_budget": rq.iterations,
+            "budget_m": rq.budget_m,
+            "initial_utility": self.initial_utility,
+            "predicted_utility": self.predicted_utility,
+            "reaches_goal": self.reaches_goal,
+            "resources_used_m": self.resources_used_m,
+            "actions": [
+                {**a.to_dict(), "object_id": objects[a.object_index].spec.object_id}
+                for a in self.actions
+            ],
+            "imagined_pushes": self.imagined_pushes,
+            "wall_s": round(self.wall_s, 3),
+            "probe_s": round(self.probe_s, 3),
+            "stats": self.stats.to_json(),
+            "predicted_final_state": _state_doc(self.predicted_state),
+            "scene": rq.scene.to_dict(),
+        }
+        if self.recall is not None:
+            doc["root_recall"] = self.recall.to_dict()
+        if self.remembered is not None:
+            doc["remembered"] = list(self.remembered)
+        return doc
+
+
+def _state_doc(state: ImaginedState) -> dict[str, Any]:
+    return {
+        "positions_m": [list(p) for p in state.positions_m],
+        "orientations_xyzw": [list(q) for q in state.orientations_xyzw],
+        "robot": [state.robot.x_m, state.robot.y_m, state.robot.yaw_rad],
+    }
+
+
+class PlanningSession:
+    """Plans scenes with one recall model, one clock and one cache of object probes.
+
+    ``model`` is needed only by requests that recall or remember (the objects' RRVs are
+    points in its basis); without one such a request fails with a PlanRequestError.
+    """
+
+    def __init__(
+        self,
+        model: RecallModel | None = None,
+        *,
+        clock: Clock | None = None,
+        probe_protocol: str = "quick",
+    ) -> None:
+        self.clock: Clock = clock or SystemClock()
+        self.rrvs = SceneRRVs(model, protocol=probe_protocol) if model is not None else None
+
+    def empty_memory(self) -> ExperienceMemory:
+        """An empty experience memory in this session's recall model."""
+        return empty_memory(self._rrvs("remember_into").model)
+
+    def describe(self, scene: ObstructionScene) -> float:
+        """Probe every object of ``scene`` not yet described; seconds it took."""
+        rrvs = self._rrvs("memory")
+        watch = Stopwatch(self.clock)
+        for o in scene.objects:
+            rrvs.rrv(o)
+        return watch.elapsed_s
+
+    def recall(
+        self,
+        scene: ObstructionScene,
+        memory: ExperienceMemory,
+        *,
+        min_recall_q: float = DEFAULT_RECALL_Q,
+    ) -> MemoryRecall:
+        """The memory closest to ``scene`` as it stands."""
+        c = closest_memory(memory, scene, self._rrvs("memory"), min_quality=min_recall_q)
+        return MemoryRecall(c["memory_id"], c["q"], c["recalled"])
+
+    def plan(self, request: PlanRequest) -> PlanResult:
+        """Plan ``request.scene``; see the module docstring for the steps."""
+        request.check()
+        rq = request
+        scene = rq.scene
+        probe_s = self.describe(scene) if rq.needs_rrvs else 0.0
+        experience = recall = None
+        if rq.memory is not None and uses_experience(rq.algo):
+            rrvs = self._rrvs("memory")
+            experience = provider(rq.memory, scene, rrvs, min_quality=rq.min_recall_q)
+            recall = self.recall(scene, rq.memory, min_recall_q=rq.min_recall_q)
+        config = algorithm_config(
+            rq.algo, rq.search_config, seed=rq.seed, stop_on_goal=rq.stop_on_goal
+        )
+        watch = Stopwatch(self.clock)
+        with Imagination(scene) as im:
+            domain = ObstructionDomain(im, budget_m=rq.budget_m)
+            s0 = domain.initial_state()
+            u0 = domain.utility(s0)
+            out = search(
+                domain,
+                Budget(iterations=rq.iterations, time_s=rq.budget_s),
+                config,
+                experience=experience,
+                include_tree=rq.include_tree or rq.remember_into is not None,
+                clock=self.clock.now_s,
+            )
+            search_pushes = im.pushes
+            state = s0
+            for a in out.plan.actions:
+                state = im.push(state, a).state
+            final_u = im.utility(state).score
+        wall_s = watch.elapsed_s
+        actions = tuple(out.plan.actions)
+        remembered = None
+        if rq.remember_into is not None:
+            remembered = tuple(
+                remember_plan(
+                    rq.remember_into,
+                    scene,
+                    out.tree,
+                    actions,
+                    self._rrvs("remember_into"),
+                    reaches_goal=bool(out.plan.reaches_goal),
+                    mode=rq.remember_mode,
+                    memory_id=rq.memory_id,
+                )
+            )
+        return PlanResult(
+            request=rq,
+            actions=actions,
+            reaches_goal=bool(out.plan.reaches_goal),
+            initial_state=s0,
+            predicted_state=state,
+            initial_utility=u0,
+            predicted_utility=final_u,
+            resources_used_m=out.plan.resources_used,
+            imagined_pushes=search_pushes,
+            stats=out.stats,
+            wall_s=wall_s,
+            probe_s=probe_s,
+            recall=recall,
+            remembered=remembered,
+            tree=out.tree if rq.include_tree else None,
+        )
+
+    def _rrvs(self, field_name: str) -> SceneRRVs:
+        if self.rrvs is None:
+            raise PlanRequestError(
+                field_name,
+                "recalling or remembering describes objects in a recall model, and this "
+                "planning session has none",
+                hint="create the PlanningSession with a RecallModel (load_model(DIR))",
+            )
+        return self.rrvs
