@@ -1,10 +1,15 @@
 """The emulated e-puck hardware interface.
 
-Mirrors what the real e-puck driver offers (DESIGN.md, "The e-puck"): wheel speed
-commands in steps/s, clamped to the motor maximum; the two step counters, which count
-*commanded* steps as the firmware does (int32, wrapping); the eight raw IR proximity
-values; the battery voltage. Plus the ground-truth pose that the emulated localisation
-serves (the thesis assumes a SLAM system provides it).
+Implements :class:`onboard.hardware.EPuckHardware`, what the real e-puck driver offers:
+wheel speed commands in steps/s, clamped to the motor maximum; the two step counters,
+which count *commanded* steps as the firmware does (int32, wrapping); the eight raw IR
+proximity values; the battery voltage. The pose the emulated localisation serves
+(:meth:`EmulatedEPuck.pose`) is the ground truth (the thesis assumes a SLAM system
+provides it).
+
+Time: the physics moves only when :meth:`EmulatedEPuck.step` is called; a
+:class:`~onboard.clock.SimClock` given to the robot is advanced by every step, so the
+onboard behaviours that drive it read simulated time.
 
 IR sensors: each casts three rays across its 0.1 rad aperture, from the body surface
 out to 0.07 m (the end of the raw-value table), and reads the mean raw value of the
@@ -21,6 +26,7 @@ import math
 
 import numpy as np
 
+from onboard.clock import SimClock
 from onboard.epuck import EPUCK1, EPuckBody, EPuckSpec, build_epuck, drive, ir_raw_from_distance
 from onboard.geometry import Pose2D
 from onboard.physics import PhysicsWorld
@@ -41,8 +47,8 @@ def _wrap_int32(x: int) -> int:
 class EmulatedEPuck:
     """One e-puck in a :class:`PhysicsWorld`, with the real robot's interface.
 
-    Call :meth:`step` instead of stepping the world directly, so that the step counters
-    and the battery advance with the physics.
+    Call :meth:`step` instead of stepping the world directly, so that the step counters,
+    the battery and ``clock`` (if given) advance with the physics.
     """
 
     def __init__(
@@ -51,8 +57,11 @@ class EmulatedEPuck:
         spec: EPuckSpec = EPUCK1,
         position_xy_m: tuple[float, float] = (0.0, 0.0),
         yaw_rad: float = 0.0,
+        *,
+        clock: SimClock | None = None,
     ) -> None:
         self.world = world
+        self.clock = clock
         self.spec = spec
         self.body: EPuckBody = build_epuck(world.client_id, spec, position_xy_m, yaw_rad)
         self._cmd_steps_s = [0.0, 0.0]
@@ -80,6 +89,8 @@ class EmulatedEPuck:
         load = sum(abs(c) for c in self._cmd_steps_s) / self.spec.max_steps_per_s
         self._energy_used_j += (_IDLE_W + _MOTOR_MAX_W * load) * dt * n
         self.time_s += dt * n
+        if self.clock is not None:
+            self.clock.advance(dt * n)
 
     def run_for(self, duration_s: float) -> None:
         self.step(self.world.steps_for(duration_s))
@@ -143,8 +154,12 @@ class EmulatedEPuck:
         left = max(0.0, 1.0 - self._energy_used_j / s.battery_capacity_j)
         return s.battery_empty_v + (s.battery_full_v - s.battery_empty_v) * left
 
+    def pose(self) -> Pose2D:
+        """The pose the emulated localisation reports: the ground truth."""
+        return self.ground_truth_pose()
+
     def ground_truth_pose(self) -> Pose2D:
-        """Pose of the axle centre in the world frame (for the emulated localisation)."""
+        """Pose of the axle centre in the world frame."""
         import pybullet as p
 
         c = self.world.client_id

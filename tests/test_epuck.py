@@ -13,6 +13,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from onboard.clock import SimClock
 from onboard.epuck import (
     EPUCK1,
     EPUCK2,
@@ -23,6 +24,7 @@ from onboard.epuck import (
     ir_raw_from_distance,
 )
 from onboard.errors import ConfigError
+from onboard.hardware import EPuckHardware, read_hardware
 from onboard.physics import PhysicsWorld
 from sim_hw.hardware import EmulatedEPuck, _wrap_int32
 from sim_hw.selftest import run_selftest
@@ -292,3 +294,36 @@ def test_step_counter_wraps_from_int32_max_to_int32_min_while_driving():
         left, right = bot.step_counters()
     assert left == -(2**31) + 400
     assert right == 2**31 - 400
+
+
+# -- the hardware interface -------------------------------------------------------------
+
+
+def test_the_emulated_epuck_implements_the_hardware_interface():
+    with PhysicsWorld() as world:
+        bot = EmulatedEPuck(world, EPUCK1, (0.1, -0.2), 0.5)
+        assert isinstance(bot, EPuckHardware)
+        bot.run_for(0.2)
+        # The emulated localisation serves the ground truth.
+        assert bot.pose() == bot.ground_truth_pose()
+        assert bot.pose().x_m == pytest.approx(0.1, abs=1e-3)
+        assert bot.pose().yaw_rad == pytest.approx(0.5, abs=1e-3)
+        reading = read_hardware(bot, 0.2)
+        assert reading.proximity_raw == (67,) * 8
+        assert reading.step_counters == (0, 0)
+        assert EPUCK1.battery_empty_v < reading.battery_v < EPUCK1.battery_full_v
+
+
+def test_the_emulated_epuck_advances_its_sim_clock_with_the_physics():
+    clock = SimClock()
+    with PhysicsWorld() as world:
+        bot = EmulatedEPuck(world, clock=clock)
+        bot.run_for(0.5)
+        assert clock.now_ns() == 500_000_000
+        for _ in range(3):
+            bot.step(10)
+        assert clock.now_ns() == 650_000_000
+        bot.pose()
+        bot.set_wheel_speeds(100, 100)
+        bot.proximity()
+        assert clock.now_ns() == 650_000_000  # reading and commanding take no time
