@@ -2,31 +2,25 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
-import math
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from onboard.research.metrics import (
-    a_magnitude,
-    a_table,
-    recall_error,
-    trustworthiness,
-    vargha_delaney_a,
-)
-from onboard.research.report import (
-    THESIS_SECONDS,
+from onboard.recall.metric import recall_error
+from onboard.research.metrics import a_magnitude, a_table, trustworthiness, vargha_delaney_a
+from onboard.research.report import write_report
+from onboard.research.results import (
     DatasetResult,
     EvaluationResults,
     TechniqueResult,
-    findings,
     load_results,
-    write_report,
 )
+from onboard.research.verdicts import THESIS_SECONDS, findings
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -381,14 +375,28 @@ def test_verdicts_follow_the_numbers_not_a_script():
     assert flipped["lowest"] == flipped["worst"] == "agrees"
 
 
-def test_dropping_objects_does_not_win_the_ranking():
-    # PCA covers all 6 objects; "isomap" drops 3 and so has a smaller sum but a larger
-    # error per covered object: it must not rank above PCA.
+@pytest.mark.parametrize("per_object_recorded", [True, False], ids=["per-object", "count-only"])
+def test_dropping_objects_does_not_win_the_ranking(per_object_recorded):
+    # PCA covers all 6 objects (E = 6.0); "isomap" drops 3 and covers the other 3 with
+    # E = 4.5: a smaller sum, but a larger error per covered object (1.5 against 1.0).
+    # Ranked by E it would come first; by E per covered object it must come last, whether
+    # the covered count comes from its per-object errors or from n_dropped alone.
     errs = {
         ("primitive", "pca", "pe"): [1.0] * 6,
         ("primitive", "sammon", "pe"): [1.1] * 6,
         ("primitive", "isomap", "pe"): [1.5] * 3,
     }
-    res = _handmade(errs, {})
-    assert findings(res)[0].verdict == "agrees"
-    assert math.isclose(sum(errs[("primitive", "isomap", "pe")]), 4.5)
+    (ds,) = _handmade(errs, {}).datasets
+    isomap = dataclasses.replace(
+        ds.get("isomap", "pe"),
+        n_dropped=3,
+        per_object=(1.5,) * 3 if per_object_recorded else (),
+        per_object_normalised=(1.5,) * 3 if per_object_recorded else (),
+    )
+    ds = dataclasses.replace(
+        ds, results=tuple(isomap if r.technique == "isomap" else r for r in ds.results)
+    )
+    assert isomap.error < ds.get("pca", "pe").error  # the sum alone would rank it first
+    lowest = findings(EvaluationResults((ds,)))[0]
+    assert "primitive: PCA 1.0, Sammon 2.0, Isomap 3.0" in lowest.ours
+    assert lowest.verdict == "agrees"

@@ -20,6 +20,7 @@ import numpy as np
 
 from onboard.dataset import Dataset, ObjectLog, open_dataset
 from onboard.errors import ConfigError
+from onboard.recall.metric import pairwise_distances, recall_error
 from onboard.recall.model import RecallModel, fit_pca
 from onboard.recall.views import TIME_POINTS_S, VIEWS, observation_matrix
 
@@ -110,11 +111,11 @@ def fit_model(
 
 
 def _measure(model: RecallModel, x: np.ndarray) -> dict[str, Any]:
-    from onboard.research.metrics import recall_error
-
     y = model.rrvs
-    e = recall_error(x, y, k=5)
-    e2 = recall_error(x, y[:, :2], k=5)
+    # Every embedding below is of the same observations: their distances are computed once.
+    distances = pairwise_distances(x)
+    e = recall_error(x, y, k=5, distances=distances)
+    e2 = recall_error(x, y[:, :2], k=5, distances=distances)
     return {
         "n_objects": int(x.shape[0]),
         "n_features": int(x.shape[1]),
@@ -128,7 +129,7 @@ def _measure(model: RecallModel, x: np.ndarray) -> dict[str, Any]:
         "similarity_scale": round(model.similarity_scale, 6),
         # How the error falls with the dimension (first d components of the same basis).
         "E_normalised_by_dimension": {
-            str(d): round(float(recall_error(x, y[:, :d], k=5).normalised), 4)
+            str(d): round(float(recall_error(x, y[:, :d], k=5, distances=distances).normalised), 4)
             for d in sorted({1, 2, 3, 5, 10, 20, model.n_components})
             if d <= model.n_components
         },

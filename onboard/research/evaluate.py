@@ -25,6 +25,7 @@ import numpy as np
 
 from onboard.dataset import ObjectLog, open_dataset
 from onboard.errors import ConfigError
+from onboard.recall.metric import pairwise_distances, recall_error
 from onboard.recall.views import VIEWS, observation_matrix
 
 __all__ = ["evaluate_sets", "load_sets", "run_evaluate"]
@@ -81,9 +82,10 @@ def load_sets(data_dirs: Sequence[str | Path], *, combine: bool = True) -> list[
     return sets
 
 
-def _score(technique: str, view: str, x: np.ndarray, seed: int):
-    from onboard.research.metrics import recall_error, trustworthiness
-    from onboard.research.report import TechniqueResult
+def _score(technique: str, view: str, x: np.ndarray, distances: np.ndarray, seed: int):
+    """One entry: embed ``x`` (distances: ``pairwise_distances(x)``), score or fail it."""
+    from onboard.research.metrics import trustworthiness
+    from onboard.research.results import TechniqueResult
     from onboard.research.techniques import embed
 
     t0 = time.perf_counter()
@@ -103,9 +105,10 @@ def _score(technique: str, view: str, x: np.ndarray, seed: int):
         return TechniqueResult.failed(
             technique, view, emb.failure or "no-embedding", seconds=emb.seconds, notes=notes
         )
-    err = recall_error(x, y, kept=np.asarray(emb.kept))
+    kept = np.asarray(emb.kept)
+    err = recall_error(x, y, kept=kept, distances=distances)
     # Trustworthiness needs k < n / 2; with fewer covered objects it is not reported.
-    trust = trustworthiness(x[np.asarray(emb.kept)], y) if len(emb.kept) > 10 else None
+    trust = trustworthiness(x, y, kept=kept, distances=distances) if len(emb.kept) > 10 else None
     return TechniqueResult.from_recall(
         technique,
         view,
@@ -126,12 +129,12 @@ def evaluate_sets(
     progress: bool = True,
     command: str = "",
 ):
-    """Run the comparison; returns :class:`onboard.research.report.EvaluationResults`."""
+    """Run the comparison; returns :class:`onboard.research.results.EvaluationResults`."""
     import numpy
     import scipy
     import sklearn
 
-    from onboard.research.report import DatasetResult, EvaluationResults
+    from onboard.research.results import DatasetResult, EvaluationResults
     from onboard.research.techniques import TECHNIQUES
 
     techs = tuple(techniques or TECHNIQUES)
@@ -147,10 +150,13 @@ def evaluate_sets(
         for view in views:
             x = observation_matrix(s.logs, view)
             n_features[view] = int(x.shape[1])
+            # The observation-space distances dominate scoring and are the same for every
+            # technique of the view: computed once here.
+            distances = pairwise_distances(x)
             for t in techs:
                 if bar is not None:
                     bar.set_postfix_str(f"{s.name} {view} {t}")
-                results.append(_score(t, view, x, seed))
+                results.append(_score(t, view, x, distances, seed))
                 if bar is not None:
                     bar.update(1)
         out.append(

@@ -1,11 +1,11 @@
 """The ten dimensionality-reduction techniques of the chapter-4 comparison (thesis §4.2, §4.7).
 
 The thesis ran the Matlab Toolbox for Dimensionality Reduction (drtoolbox, van der Maaten
-et al. 2009) with its default parameters. This module reproduces those defaults
-(DESIGN.md, "Dimensionality reduction") from the published algorithms, and it *detects and
-reports* the ways those defaults break on observation vectors instead of hiding them: an
-:class:`EmbeddingResult` always carries what was computed, plus a ``failure`` code when the
-output is degenerate, so the comparison can show what the defaults did.
+et al. 2009) with its default parameters. This module reproduces those defaults from the
+published algorithms, and it *detects and reports* the ways those defaults break on
+observation vectors instead of hiding them: an :class:`EmbeddingResult` always carries
+what was computed, plus a ``failure`` code when the output is degenerate, so the
+comparison can show what the defaults did.
 
 ``embed(technique, X, seed=...)`` takes ``X`` of shape (n_objects, n_features), float64.
 Every random choice draws from ``np.random.default_rng(seed)``: the same seed gives the
@@ -171,7 +171,7 @@ DISPLAY_NAMES: dict[str, str] = {
 }
 """The names the thesis prints."""
 
-# drtoolbox defaults (DESIGN.md).
+# drtoolbox defaults (see "Techniques and defaults" above).
 KNN_K = 12
 KNN_ZERO_DISTANCE = 1e-9
 SAMMON_MAX_ITER = 500
