@@ -30,13 +30,18 @@ import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from onboard.errors import OnboardError
 from onboard.manifest import read_versioned_json
+from onboard.messages.schemas import json_schema, message_info, to_payload
+from onboard.messages.types import BodyState, Contact, ProtocolRun, ProtocolRunGeometry
 from onboard.protocol import FIELDS, ObjectProtocolResult, RunGeometry
+
+if TYPE_CHECKING:
+    from onboard.recording import McapRecorder
 
 __all__ = [
     "FORMAT_VERSION",
@@ -55,38 +60,6 @@ SAMPLES_NPZ = "samples.npz"
 MCAP_FILE = "protocol.mcap"
 
 _BODIES = ("robot", "object")
-
-_STATE_SCHEMA = {
-    "type": "object",
-    "title": "onboard.BodyState",
-    "properties": {
-        "run": {"type": "integer"},
-        "sample": {"type": "integer"},
-        "t_s": {"type": "number"},
-        "position_m": {"type": "array", "items": {"type": "number"}, "minItems": 3},
-        "euler_xyz_rad": {"type": "array", "items": {"type": "number"}, "minItems": 3},
-        "quaternion_xyzw": {"type": "array", "items": {"type": "number"}, "minItems": 4},
-        "linear_velocity_m_s": {"type": "array", "items": {"type": "number"}, "minItems": 3},
-        "angular_velocity_rad_s": {"type": "array", "items": {"type": "number"}, "minItems": 3},
-    },
-    "required": ["run", "sample", "t_s", "position_m", "quaternion_xyzw"],
-}
-_CONTACT_SCHEMA = {
-    "type": "object",
-    "title": "onboard.Contact",
-    "properties": {
-        "run": {"type": "integer"},
-        "sample": {"type": "integer"},
-        "t_s": {"type": "number"},
-    },
-    "required": ["run", "sample", "t_s"],
-}
-_RUN_SCHEMA = {
-    "type": "object",
-    "title": "onboard.ProtocolRun",
-    "properties": {"run": {"type": "integer"}, "geometry": {"type": "object"}},
-    "required": ["run", "geometry"],
-}
 
 
 class DatasetError(OnboardError):
@@ -207,38 +180,49 @@ def _write_csvs(runs_dir: Path, result: ObjectProtocolResult, time_s: np.ndarray
         _csv(runs_dir / f"{stem}_contacts.csv", ["sample", "t_s"], cdata, ["%d", "%.3f"])
 
 
-def _state_payload(run: int, i: int, t: float, row: np.ndarray) -> dict[str, Any]:
-    return {
-        "run": run,
-        "sample": i,
-        "t_s": t,
-        "position_m": row[0:3].tolist(),
-        "euler_xyz_rad": row[3:6].tolist(),
-        "quaternion_xyzw": row[6:10].tolist(),
-        "linear_velocity_m_s": row[10:13].tolist(),
-        "angular_velocity_rad_s": row[13:16].tolist(),
-    }
+def _body_state(run: int, i: int, t: float, row: np.ndarray) -> BodyState:
+    v = row.tolist()
+    return BodyState(
+        run=run,
+        sample=i,
+        t_s=t,
+        position_m=tuple(v[0:3]),
+        euler_xyz_rad=tuple(v[3:6]),
+        quaternion_xyzw=tuple(v[6:10]),
+        linear_velocity_m_s=tuple(v[10:13]),
+        angular_velocity_rad_s=tuple(v[13:16]),
+    )
+
+
+def _channel(rec: McapRecorder, topic: str, message_type: type) -> None:
+    rec.channel(topic, message_info(message_type).name, json_schema(message_type))
 
 
 def _write_mcap(path: Path, result: ObjectProtocolResult) -> None:
+    """The protocol's logs as MCAP: bare msgpack payloads of the message types
+    :class:`~onboard.messages.types.ProtocolRun`, ``BodyState`` and ``Contact`` (their
+    JSON Schemas registered once per file)."""
     from onboard.recording import McapRecorder
 
     period_ns = round(result.config.duration_s * 1e9)
     with McapRecorder(path, profile="onboard.protocol") as rec:
-        rec.channel("/protocol/run", "onboard.ProtocolRun", _RUN_SCHEMA)
+        _channel(rec, "/protocol/run", ProtocolRun)
         for b in _BODIES:
-            rec.channel(f"/protocol/{b}", "onboard.BodyState", _STATE_SCHEMA)
-        rec.channel("/protocol/contact", "onboard.Contact", _CONTACT_SCHEMA)
+            _channel(rec, f"/protocol/{b}", BodyState)
+        _channel(rec, "/protocol/contact", Contact)
         for r in result.runs:
             run = r.geometry.run_index
             base = run * period_ns
-            rec.write("/protocol/run", base, {"run": run, "geometry": r.geometry.__dict__})
+            geometry = ProtocolRunGeometry(**r.geometry.__dict__)
+            rec.write("/protocol/run", base, to_payload(ProtocolRun(run=run, geometry=geometry)))
             for i, t in enumerate(r.time_s.tolist()):
                 ts = base + round(t * 1e9)
                 for b, name in enumerate(_BODIES):
-                    rec.write(f"/protocol/{name}", ts, _state_payload(run, i, t, r.samples[i, b]))
+                    state = _body_state(run, i, t, r.samples[i, b])
+                    rec.write(f"/protocol/{name}", ts, to_payload(state))
                 if r.contact[i]:
-                    rec.write("/protocol/contact", ts, {"run": run, "sample": i, "t_s": t})
+                    contact = Contact(run=run, sample=i, t_s=t)
+                    rec.write("/protocol/contact", ts, to_payload(contact))
 
 
 class Dataset:

@@ -1,5 +1,5 @@
 """The interaction dataset: generator (sim_hw/dataset.py), on-disk format and loader
-(onboard/dataset.py), and its MCAP form (onboard/recording.py).
+(onboard/dataset.py), and its MCAP form (onboard/recording/).
 
 A reduced protocol (2 runs per object) keeps every generation down to about a second.
 """
@@ -18,7 +18,7 @@ from onboard.errors import ConfigError, OutputError
 from onboard.objects import ObjectSpec, catalogue
 from onboard.physics import PhysicsConfig
 from onboard.protocol import FIELDS, ProtocolConfig, run_protocol
-from onboard.recording import read_messages
+from onboard.recording import read_info, read_messages
 from sim_hw.dataset import generate
 
 SMALL = ProtocolConfig(down_faces=(0,), out_faces=(0, 1), offsets=(0.0,))
@@ -157,6 +157,33 @@ def test_mcap_holds_the_same_numbers_as_the_npz(dataset_dir):
             (m.payload["run"], m.payload["sample"]) for m in by_topic.get("/protocol/contact", [])
         }
         assert contacts == {(int(r), int(i)) for r, i in zip(*np.nonzero(log.contact), strict=True)}
+
+
+def test_the_mcap_registers_each_message_type_once_with_its_schema(dataset_dir):
+    from onboard.messages.schemas import from_payload, json_schema
+    from onboard.messages.types import BodyState, Contact, ProtocolRun
+    from onboard.recording.writer import schema_bytes
+
+    for oid in IDS:
+        info = read_info(dataset_dir / "objects" / oid / "protocol.mcap")
+        assert info.profile == "onboard.protocol" and info.complete
+        assert {s.name: s.data for s in info.schemas} == {
+            "onboard.ProtocolRun": schema_bytes(json_schema(ProtocolRun)),
+            "onboard.BodyState": schema_bytes(json_schema(BodyState)),
+            "onboard.Contact": schema_bytes(json_schema(Contact)),
+        }
+        assert len(info.schemas) == 3  # BodyState once, for both bodies
+        topics = {c.topic: c.schema_name for c in info.channels}
+        assert topics == {
+            "/protocol/run": "onboard.ProtocolRun",
+            "/protocol/robot": "onboard.BodyState",
+            "/protocol/object": "onboard.BodyState",
+            "/protocol/contact": "onboard.Contact",
+        }
+        types = {"onboard.ProtocolRun": ProtocolRun, "onboard.BodyState": BodyState}
+        types["onboard.Contact"] = Contact
+        for m in read_messages(dataset_dir / "objects" / oid / "protocol.mcap"):
+            from_payload(types[m.schema_name], m.payload)  # every payload fits its schema
 
 
 def test_loader_round_trip_equals_run_protocol_output(dataset_dir):

@@ -1,0 +1,305 @@
+"""Every message type of onboard, each defined once.
+
+Wire messages travel between nodes inside an envelope (:mod:`onboard.messages.
+envelope`) on the keys of :mod:`onboard.messages.keys`:
+
+=====================  ====================================================
+``WheelCommand``       wheel speeds for the two stepper motors, steps/s
+``HardwareState``      step counters, the 8 raw proximity values, battery V
+``PoseEstimate``       localisation: x, y, yaw and their 3×3 covariance
+``ObjectMap``          object-SLAM: identified objects, pose and covariance
+``SimClockTick``       simulated time of the emulated world, ns
+``DaemonStatus``       the daemon's lifecycle state
+=====================  ====================================================
+
+Recording messages are only ever written to MCAP files, bare (no envelope):
+``BodyState``, ``Contact`` and ``ProtocolRun`` (the interaction dataset, see
+:mod:`onboard.dataset`); ``MessageRejected`` and ``LivelinessChange`` (what a recorded
+transport saw, see :mod:`onboard.transport.recorded`).
+
+Frames and units: positions in metres in the arena frame (z up, origin at the arena
+centre on the ground), angles in radians, quaternions ``(x, y, z, w)``, times in the
+names' units. Covariances are row-major. Every bound below is part of the wire
+contract: a value outside it is refused on sending and on receiving.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+from onboard.messages.schemas import (
+    Array,
+    Bool,
+    Choice,
+    Float,
+    Int,
+    Str,
+    Struct,
+    message_type,
+    spec,
+    struct_type,
+)
+
+__all__ = [
+    "COVARIANCE_LIMIT",
+    "MAX_MAP_OBJECTS",
+    "MAX_WHEEL_STEPS_S",
+    "N_PROXIMITY",
+    "POSITION_LIMIT_M",
+    "PROXIMITY_RAW_MAX",
+    "BodyState",
+    "Contact",
+    "DaemonState",
+    "DaemonStatus",
+    "HardwareState",
+    "LivelinessChange",
+    "MappedObject",
+    "MessageRejected",
+    "ObjectMap",
+    "PoseEstimate",
+    "ProtocolRun",
+    "ProtocolRunGeometry",
+    "SimClockTick",
+    "WheelCommand",
+]
+
+#: Wheel command limit: the fastest e-puck firmware (e-puck2: 1100 steps/s); the
+#: hardware clamps further to its own variant's maximum.
+MAX_WHEEL_STEPS_S = 1100
+N_PROXIMITY = 8
+PROXIMITY_RAW_MAX = 4095
+#: Positions on the wire: any arena fits in ±100 m.
+POSITION_LIMIT_M = 100.0
+#: Each covariance entry, in the squared units of its variables.
+COVARIANCE_LIMIT = 1e6
+MAX_MAP_OBJECTS = 64
+#: Quaternion components: unit quaternions plus rounding slack.
+_QUAT_LIMIT = 1.0 + 1e-6
+_INT32 = 2**31
+_INT63 = 2**63 - 1
+
+_OBJECT_ID = Str(64, 1, r"[A-Za-z0-9_.:-]+")
+_POSITION = Float(-POSITION_LIMIT_M, POSITION_LIMIT_M)
+_COVARIANCE = Float(-COVARIANCE_LIMIT, COVARIANCE_LIMIT)
+_QUATERNION = Array.fixed(Float(-_QUAT_LIMIT, _QUAT_LIMIT), 4)
+
+# Recorded (dataset) values come from simulation, not from the wire: generous bounds.
+_DATASET_LIMIT = 1e6
+_DATASET_FLOAT = Float(-_DATASET_LIMIT, _DATASET_LIMIT)
+_DATASET_VEC3 = Array.fixed(_DATASET_FLOAT, 3)
+_COUNT = Int(0, 1_000_000_000)
+
+
+# -- wire messages ---------------------------------------------------------------------
+
+
+@message_type("onboard.WheelCommand", wire=True)
+@dataclass(frozen=True)
+class WheelCommand:
+    """Wheel speeds for the two stepper motors, steps/s, positive forward."""
+
+    left_steps_s: int = field(
+        metadata=spec(Int(-MAX_WHEEL_STEPS_S, MAX_WHEEL_STEPS_S), "left wheel, steps/s")
+    )
+    right_steps_s: int = field(
+        metadata=spec(Int(-MAX_WHEEL_STEPS_S, MAX_WHEEL_STEPS_S), "right wheel, steps/s")
+    )
+
+
+@message_type("onboard.HardwareState", wire=True)
+@dataclass(frozen=True)
+class HardwareState:
+    """What the e-puck's sensors read: the two step counters (commanded steps, int32,
+    wrapping), the eight raw IR proximity values ps0..ps7 and the battery voltage."""
+
+    left_steps: int = field(metadata=spec(Int(-_INT32, _INT32 - 1), "left step counter"))
+    right_steps: int = field(metadata=spec(Int(-_INT32, _INT32 - 1), "right step counter"))
+    proximity_raw: tuple[int, ...] = field(
+        metadata=spec(
+            Array.fixed(Int(0, PROXIMITY_RAW_MAX), N_PROXIMITY),
+            "raw IR proximity ps0..ps7, higher is closer",
+        )
+    )
+    battery_v: float = field(metadata=spec(Float(0.0, 10.0), "battery voltage, V"))
+
+
+@message_type("onboard.PoseEstimate", wire=True)
+@dataclass(frozen=True)
+class PoseEstimate:
+    """The robot's pose from localisation, in the arena frame, with its covariance."""
+
+    x_m: float = field(metadata=spec(_POSITION, "axle centre x, m"))
+    y_m: float = field(metadata=spec(_POSITION, "axle centre y, m"))
+    yaw_rad: float = field(
+        metadata=spec(Float(-math.pi, math.pi), "heading, rad, counter-clockwise from +x")
+    )
+    covariance: tuple[float, ...] = field(
+        metadata=spec(
+            Array.fixed(_COVARIANCE, 9), "3×3 covariance of (x_m, y_m, yaw_rad), row-major"
+        )
+    )
+
+
+@struct_type
+@dataclass(frozen=True)
+class MappedObject:
+    """One object identified by object-SLAM."""
+
+    object_id: str = field(metadata=spec(_OBJECT_ID, "the map's id of this object"))
+    catalogue_id: str = field(
+        metadata=spec(
+            Str(128), "the catalogue object it was identified as; empty if not identified"
+        )
+    )
+    position_m: tuple[float, float, float] = field(
+        metadata=spec(Array.fixed(_POSITION, 3), "centre of mass (x, y, z), m")
+    )
+    orientation_xyzw: tuple[float, float, float, float] = field(
+        metadata=spec(_QUATERNION, "orientation quaternion (x, y, z, w)")
+    )
+    covariance: tuple[float, ...] = field(
+        metadata=spec(
+            Array.fixed(_COVARIANCE, 36),
+            "6×6 covariance of (x, y, z, roll, pitch, yaw), row-major, m and rad",
+        )
+    )
+
+
+@message_type("onboard.ObjectMap", wire=True)
+@dataclass(frozen=True)
+class ObjectMap:
+    """The objects object-SLAM has identified around the robot."""
+
+    objects: tuple[MappedObject, ...] = field(
+        metadata=spec(Array(Struct(MappedObject), 0, MAX_MAP_OBJECTS), "identified objects")
+    )
+
+
+@message_type("onboard.SimClockTick", wire=True)
+@dataclass(frozen=True)
+class SimClockTick:
+    """The emulated world's simulated time (what a ``SimClock`` follows)."""
+
+    sim_time_ns: int = field(metadata=spec(Int(0, _INT63), "simulated time, ns"))
+
+
+class DaemonState(enum.Enum):
+    """The daemon's lifecycle states."""
+
+    STARTING = "starting"
+    READY = "ready"
+    PLANNING = "planning"
+    EXECUTING = "executing"
+    STOPPING = "stopping"
+    STOPPED = "stopped"
+    FAILED = "failed"
+
+
+@message_type("onboard.DaemonStatus", wire=True)
+@dataclass(frozen=True)
+class DaemonStatus:
+    """The daemon's lifecycle state, with a short human-readable detail."""
+
+    state: DaemonState = field(metadata=spec(Choice(DaemonState), "lifecycle state"))
+    detail: str = field(metadata=spec(Str(256), "what it is doing or why it failed"))
+
+
+# -- recording messages: the interaction dataset ---------------------------------------
+
+
+@message_type("onboard.BodyState", wire=False)
+@dataclass(frozen=True)
+class BodyState:
+    """One body's state at one sample of a protocol run."""
+
+    run: int = field(metadata=spec(_COUNT, "run index"))
+    sample: int = field(metadata=spec(_COUNT, "sample index within the run"))
+    t_s: float = field(metadata=spec(Float(0.0, 1e9), "time since the run's start, s"))
+    position_m: tuple[float, float, float] = field(metadata=spec(_DATASET_VEC3, "position, m"))
+    euler_xyz_rad: tuple[float, float, float] = field(
+        metadata=spec(_DATASET_VEC3, "orientation as x-y-z Euler angles, rad")
+    )
+    quaternion_xyzw: tuple[float, float, float, float] = field(
+        metadata=spec(Array.fixed(_DATASET_FLOAT, 4), "orientation quaternion (x, y, z, w)")
+    )
+    linear_velocity_m_s: tuple[float, float, float] = field(
+        metadata=spec(_DATASET_VEC3, "linear velocity, m/s")
+    )
+    angular_velocity_rad_s: tuple[float, float, float] = field(
+        metadata=spec(_DATASET_VEC3, "angular velocity, rad/s")
+    )
+
+
+@message_type("onboard.Contact", wire=False)
+@dataclass(frozen=True)
+class Contact:
+    """The robot touches the object at this sample of a protocol run."""
+
+    run: int = field(metadata=spec(_COUNT, "run index"))
+    sample: int = field(metadata=spec(_COUNT, "sample index within the run"))
+    t_s: float = field(metadata=spec(Float(0.0, 1e9), "time since the run's start, s"))
+
+
+@struct_type
+@dataclass(frozen=True)
+class ProtocolRunGeometry:
+    """Where one protocol run starts (the fields of ``onboard.protocol.RunGeometry``)."""
+
+    run_index: int = field(metadata=spec(_COUNT, "run index"))
+    down_face: int = field(metadata=spec(_COUNT, "face of the object on the ground"))
+    out_face: int = field(metadata=spec(_COUNT, "face the robot pushes"))
+    offset_index: int = field(metadata=spec(_COUNT, "index of the lateral offset"))
+    object_orientation_xyzw: tuple[float, float, float, float] = field(
+        metadata=spec(Array.fixed(_DATASET_FLOAT, 4), "object orientation (x, y, z, w)")
+    )
+    object_position_m: tuple[float, float, float] = field(
+        metadata=spec(_DATASET_VEC3, "object position, m")
+    )
+    robot_xy_m: tuple[float, float] = field(
+        metadata=spec(Array.fixed(_DATASET_FLOAT, 2), "robot position, m")
+    )
+    robot_yaw_rad: float = field(metadata=spec(_DATASET_FLOAT, "robot heading, rad"))
+    face_normal_xy: tuple[float, float] = field(
+        metadata=spec(Array.fixed(_DATASET_FLOAT, 2), "outward normal of the pushed face")
+    )
+    face_width_m: float = field(metadata=spec(_DATASET_FLOAT, "width of the pushed face, m"))
+    offset_m: float = field(metadata=spec(_DATASET_FLOAT, "lateral offset of the robot, m"))
+
+
+@message_type("onboard.ProtocolRun", wire=False)
+@dataclass(frozen=True)
+class ProtocolRun:
+    """The start of one protocol run and its geometry."""
+
+    run: int = field(metadata=spec(_COUNT, "run index"))
+    geometry: ProtocolRunGeometry = field(
+        metadata=spec(Struct(ProtocolRunGeometry), "start geometry")
+    )
+
+
+# -- recording messages: what a transport saw ------------------------------------------
+
+
+@message_type("onboard.MessageRejected", wire=False)
+@dataclass(frozen=True)
+class MessageRejected:
+    """A received message was refused; its bytes are recorded verbatim beside this."""
+
+    key: str = field(metadata=spec(Str(256), "key the message arrived on"))
+    error: str = field(
+        metadata=spec(Str(64, 1, r"[A-Za-z_][A-Za-z0-9_]*"), "error class, e.g. ValidationError")
+    )
+    field_path: str = field(metadata=spec(Str(256), "offending field, empty if none"))
+    reason: str = field(metadata=spec(Str(512), "the error's text"))
+    size_bytes: int = field(metadata=spec(Int(0, _INT32 - 1), "size of the message, bytes"))
+
+
+@message_type("onboard.LivelinessChange", wire=False)
+@dataclass(frozen=True)
+class LivelinessChange:
+    """A liveliness token appeared (``alive``) or disappeared."""
+
+    key: str = field(metadata=spec(Str(256), "key of the token"))
+    alive: bool = field(metadata=spec(Bool(), "true when the token appeared"))

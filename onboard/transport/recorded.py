@@ -1,0 +1,269 @@
+"""A transport that records everything it sends and receives to MCAP.
+
+:class:`RecordedTransport` wraps any :class:`~onboard.transport.base.Transport` and a
+:class:`~onboard.recording.writer.Recorder`. Every message goes to the recording
+verbatim, as the bytes that crossed the wire, on a topic that says its direction and
+its outcome:
+
+=========================  ===================================================  ==========
+topic                      what                                                 encoding
+=========================  ===================================================  ==========
+``/out/<key>``             every message this node published on ``<key>``       msgpack
+``/in/<key>``              every message received on ``<key>`` and accepted     msgpack
+``/rejected/<key>``        every message received on ``<key>`` and refused      raw bytes
+``/rejections``            why each refused message was refused                 msgpack
+``/liveliness``            liveliness tokens seen appearing and going           msgpack
+=========================  ===================================================  ==========
+
+``/out`` and ``/in`` channels register the envelope schema of the message type the key
+table puts on the key (``onboard.Envelope`` for keys outside the table); a refused
+message is by definition not one, so ``/rejected`` channels have no schema and message
+encoding ``application/octet-stream``. ``/rejections`` carries
+:class:`~onboard.messages.types.MessageRejected` and ``/liveliness``
+:class:`~onboard.messages.types.LivelinessChange`, bare. Channel metadata repeat the
+key, the direction (``in``/``out``) and the outcome (``sent``, ``accepted`` or
+``rejected``). Bytes published verbatim are recorded as they are, like any others.
+
+Times: a sent message is logged at the transport clock's time of sending (its publish
+time too, unless an :class:`~onboard.messages.envelope.Envelope` was given: then its
+stamp); a received one at its reception time (``Received.received_ns``), with the
+sender's stamp as publish time when it was accepted. A message received by several
+matching subscriptions is recorded once per subscription. The recorder's lifecycle
+belongs to the caller: this wrapper neither starts nor finishes it; it is thread-safe,
+and a failure to record is logged and counted (:attr:`RecordedTransport.
+recording_errors`) but never stops a message.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable
+from types import TracebackType
+from typing import Any, Self
+
+from onboard.clock import Clock
+from onboard.messages import keys
+from onboard.messages.envelope import ENVELOPE_SCHEMA_NAME, Envelope, encode, envelope_schema
+from onboard.messages.errors import ValidationError
+from onboard.messages.schemas import json_schema, message_info, to_payload
+from onboard.messages.types import LivelinessChange, MessageRejected
+from onboard.recording.writer import Recorder
+from onboard.transport.base import (
+    Handle,
+    LivelinessCallback,
+    LivelinessEvent,
+    MessageCallback,
+    Received,
+    RejectCallback,
+    Rejected,
+    Transport,
+    TransportStats,
+)
+from onboard.transport.errors import TransportStateError
+
+__all__ = [
+    "LIVELINESS_TOPIC",
+    "RAW_ENCODING",
+    "REJECTIONS_TOPIC",
+    "RecordedTransport",
+    "in_topic",
+    "out_topic",
+    "rejected_topic",
+]
+
+REJECTIONS_TOPIC = "/rejections"
+LIVELINESS_TOPIC = "/liveliness"
+#: Message encoding of the channels of refused bytes.
+RAW_ENCODING = "application/octet-stream"
+
+
+_log = logging.getLogger(__name__)
+
+
+def out_topic(key: str) -> str:
+    return f"/out/{key}"
+
+
+def in_topic(key: str) -> str:
+    return f"/in/{key}"
+
+
+def rejected_topic(key: str) -> str:
+    return f"/rejected/{key}"
+
+
+def _clean(text: str, limit: int) -> str:
+    text = "".join(c if c.isprintable() else " " for c in text)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class RecordedTransport:
+    """``inner`` with everything it sends and receives recorded to ``recorder``."""
+
+    def __init__(self, inner: Transport, recorder: Recorder) -> None:
+        self.inner = inner
+        self.recorder = recorder
+        self._lock = threading.RLock()
+        self._recording_errors = 0
+
+    @property
+    def recording_errors(self) -> int:
+        """Messages that could not be recorded (e.g. the recorder was finished first);
+        each is logged, and the message is still sent or delivered."""
+        return self._recording_errors
+
+    # -- the Transport protocol, delegated ---------------------------------------------
+    @property
+    def node_id(self) -> str:
+        return self.inner.node_id
+
+    @property
+    def clock(self) -> Clock:
+        return self.inner.clock
+
+    @property
+    def is_open(self) -> bool:
+        return self.inner.is_open
+
+    def open(self) -> Self:
+        self.inner.open()
+        return self
+
+    def close(self) -> None:
+        self.inner.close()
+
+    def __enter__(self) -> Self:
+        return self.open()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def stats(self) -> TransportStats:
+        return self.inner.stats()
+
+    def seal(self, key: str, body: Any) -> bytes:
+        return self.inner.seal(key, body)
+
+    def publish(self, key: str, message: Any) -> bytes:
+        """Seal (or encode) ``message``, record it on ``/out/<key>``, then send it (so the
+        recording has it before any delivery it causes)."""
+        if not self.inner.is_open:
+            raise TransportStateError("publish", "not open")
+        keys.check_key(key)
+        if isinstance(message, (bytes, bytearray, memoryview)):
+            data, stamp = bytes(message), None
+        elif isinstance(message, Envelope):
+            data, stamp = encode(message), message.stamp_ns
+        else:
+            data, stamp = self.inner.seal(key, message), None
+        now = self.clock.now_ns()
+        pub_t = now if stamp is None else stamp
+        self._guarded(self._record, out_topic(key), key, "out", "sent", now, data, pub_t)
+        return self.inner.publish(key, data)
+
+    def subscribe(
+        self,
+        key_expr: str,
+        callback: MessageCallback,
+        *,
+        on_reject: RejectCallback | None = None,
+    ) -> Handle:
+        def accepted(msg: Received) -> None:
+            self._guarded(
+                self._record,
+                in_topic(msg.key),
+                msg.key,
+                "in",
+                "accepted",
+                msg.received_ns,
+                msg.data,
+                msg.envelope.stamp_ns,
+            )
+            callback(msg)
+
+        def rejected(msg: Rejected) -> None:
+            self._guarded(self._record_rejection, msg)
+            if on_reject is not None:
+                on_reject(msg)
+
+        return self.inner.subscribe(key_expr, accepted, on_reject=rejected)
+
+    def declare_token(self, key: str) -> Handle:
+        return self.inner.declare_token(key)
+
+    def alive(self, key_expr: str, *, timeout_s: float = 1.0) -> list[str]:
+        return self.inner.alive(key_expr, timeout_s=timeout_s)
+
+    def subscribe_liveliness(
+        self, key_expr: str, callback: LivelinessCallback, *, history: bool = True
+    ) -> Handle:
+        def seen(event: LivelinessEvent) -> None:
+            self._guarded(self._record_liveliness, event)
+            callback(event)
+
+        return self.inner.subscribe_liveliness(key_expr, seen, history=history)
+
+    # -- recording -------------------------------------------------------------------------
+    def _guarded(self, record: Callable[..., None], *args: Any) -> None:
+        try:
+            record(*args)
+        except Exception:  # recording must never stop the traffic it records
+            with self._lock:
+                self._recording_errors += 1
+            _log.exception("recording failed on %s", self.node_id)
+
+    def _record_liveliness(self, event: LivelinessEvent) -> None:
+        change = LivelinessChange(key=_clean(event.key, 256), alive=event.alive)
+        with self._lock:
+            self._ensure(LIVELINESS_TOPIC, LivelinessChange)
+            self.recorder.write(LIVELINESS_TOPIC, event.received_ns, to_payload(change))
+
+    def _ensure(self, topic: str, message_type: type) -> None:
+        if not self.recorder.has_channel(topic):
+            self.recorder.channel(topic, message_info(message_type).name, json_schema(message_type))
+
+    def _record(
+        self,
+        topic: str,
+        key: str,
+        direction: str,
+        outcome: str,
+        log_time_ns: int,
+        data: bytes,
+        publish_time_ns: int,
+    ) -> None:
+        with self._lock:
+            if not self.recorder.has_channel(topic):
+                metadata = {"key": key, "direction": direction, "outcome": outcome}
+                if outcome == "rejected":
+                    self.recorder.channel(topic, "", None, encoding=RAW_ENCODING, metadata=metadata)
+                else:
+                    body_type = keys.message_type_of(key)
+                    name = ENVELOPE_SCHEMA_NAME
+                    if body_type is not None:
+                        name = message_info(body_type).name
+                    schema = envelope_schema(body_type)
+                    self.recorder.channel(topic, name, schema, metadata=metadata)
+            self.recorder.write_raw(topic, log_time_ns, data, publish_time_ns=publish_time_ns)
+
+    def _record_rejection(self, msg: Rejected) -> None:
+        err = msg.error
+        field_path = err.field if isinstance(err, ValidationError) else ""
+        record = MessageRejected(
+            key=_clean(msg.key, 256),
+            error=type(err).__name__,
+            field_path=_clean(field_path, 256),
+            reason=_clean(str(err), 512),
+            size_bytes=min(len(msg.data), 2**31 - 1),
+        )
+        t = msg.received_ns
+        with self._lock:
+            self._record(rejected_topic(msg.key), msg.key, "in", "rejected", t, msg.data, t)
+            self._ensure(REJECTIONS_TOPIC, MessageRejected)
+            self.recorder.write(REJECTIONS_TOPIC, t, to_payload(record))

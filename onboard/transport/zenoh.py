@@ -1,0 +1,223 @@
+"""The zenoh transport: one zenoh session per node.
+
+Defaults follow the project's conventions: peer mode, explicit endpoints only
+(``tcp/127.0.0.1:PORT`` on one machine), multicast and gossip scouting off, shared
+memory off, so a node talks to exactly the peers it is configured with. A router
+(``mode="client"`` with the router's endpoint in ``connect``) and TLS (``tls/...``
+endpoints plus a :class:`TlsConfig`) are configuration, not code:
+:func:`zenoh_config` is the one place a :class:`ZenohConfig` becomes a
+``zenoh.Config``.
+
+Callbacks run on zenoh's threads; a callback that blocks delays the deliveries behind
+it. Each published key gets one declared publisher, kept until :meth:`close`.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+
+from onboard.clock import Clock
+from onboard.transport.core import RawDeliver, RawLiveliness, TransportCore
+from onboard.transport.errors import (
+    TransportConfigError,
+    TransportOpenError,
+    TransportStateError,
+)
+
+__all__ = ["ENCODING", "TlsConfig", "ZenohConfig", "ZenohTransport", "zenoh_config"]
+
+#: The zenoh encoding of every payload: a msgpack envelope.
+ENCODING = "application/msgpack"
+_MODES = ("peer", "client")
+_ENDPOINT = re.compile(r"(tcp|udp|tls|quic|ws|unixsock-stream)/\S+")
+_SECURE = ("tls", "quic")
+
+
+@dataclass(frozen=True)
+class TlsConfig:
+    """TLS material (paths to PEM files) for ``tls/`` and ``quic/`` endpoints.
+
+    ``root_ca_certificate`` verifies the peers a node connects to; a node that listens on
+    a TLS endpoint needs ``listen_certificate`` and ``listen_private_key``; with
+    ``enable_mtls`` the connecting side presents ``connect_certificate`` and
+    ``connect_private_key`` too.
+    """
+
+    root_ca_certificate: str = ""
+    listen_certificate: str = ""
+    listen_private_key: str = ""
+    connect_certificate: str = ""
+    connect_private_key: str = ""
+    enable_mtls: bool = False
+    verify_name_on_connect: bool = True
+
+    def settings(self) -> dict[str, Any]:
+        names = (
+            "root_ca_certificate",
+            "listen_certificate",
+            "listen_private_key",
+            "connect_certificate",
+            "connect_private_key",
+        )
+        out: dict[str, Any] = {
+            f"transport/link/tls/{n}": getattr(self, n) for n in names if getattr(self, n)
+        }
+        out["transport/link/tls/enable_mtls"] = self.enable_mtls
+        out["transport/link/tls/verify_name_on_connect"] = self.verify_name_on_connect
+        return out
+
+
+@dataclass(frozen=True)
+class ZenohConfig:
+    """How a node joins the zenoh network. Validated on construction."""
+
+    mode: str = "peer"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    multicast_scouting: bool = False
+    gossip_scouting: bool = False
+    shared_memory: bool = False
+    tls: TlsConfig | None = None
+
+    @classmethod
+    def loopback(cls, listen_port: int | None, connect_ports: tuple[int, ...] = ()) -> ZenohConfig:
+        """A peer on ``tcp/127.0.0.1``: listening on ``listen_port`` (None: not
+        listening) and connecting to each of ``connect_ports``."""
+        listen = () if listen_port is None else (f"tcp/127.0.0.1:{listen_port}",)
+        return cls(listen=listen, connect=tuple(f"tcp/127.0.0.1:{p}" for p in connect_ports))
+
+    def __post_init__(self) -> None:
+        if self.mode not in _MODES:
+            raise TransportConfigError("mode", self.mode, f"is not one of {', '.join(_MODES)}")
+        for name in ("listen", "connect"):
+            value = getattr(self, name)
+            if not isinstance(value, tuple):
+                raise TransportConfigError(name, value, "is not a tuple of endpoints")
+            for ep in value:
+                if not isinstance(ep, str) or _ENDPOINT.fullmatch(ep) is None:
+                    raise TransportConfigError(
+                        name, ep, "is not an endpoint like tcp/127.0.0.1:7447"
+                    )
+        if self.mode == "client" and (self.listen or not self.connect):
+            raise TransportConfigError(
+                "connect", self.connect, "must name the router, and a client does not listen"
+            )
+        tls = self.tls or TlsConfig()
+        if any(ep.split("/", 1)[0] in _SECURE for ep in self.listen) and not (
+            tls.listen_certificate and tls.listen_private_key
+        ):
+            raise TransportConfigError(
+                "tls", self.tls, "needs listen_certificate and listen_private_key to listen"
+            )
+        if any(ep.split("/", 1)[0] in _SECURE for ep in self.connect) and not (
+            tls.root_ca_certificate
+        ):
+            raise TransportConfigError("tls", self.tls, "needs root_ca_certificate to connect")
+
+    @property
+    def endpoints(self) -> tuple[str, ...]:
+        return self.listen + self.connect
+
+    def settings(self) -> dict[str, Any]:
+        """Every zenoh configuration value this config sets, by zenoh's config path."""
+        out: dict[str, Any] = {
+            "mode": self.mode,
+            "listen/endpoints": list(self.listen),
+            "connect/endpoints": list(self.connect),
+            "scouting/multicast/enabled": self.multicast_scouting,
+            "scouting/gossip/enabled": self.gossip_scouting,
+            "transport/shared_memory/enabled": self.shared_memory,
+        }
+        if self.tls is not None:
+            out.update(self.tls.settings())
+        return out
+
+
+def zenoh_config(config: ZenohConfig) -> zenoh.Config:
+    """The ``zenoh.Config`` of ``config``: zenoh's defaults plus :meth:`ZenohConfig.
+    settings` (explicitly empty listen endpoints replace zenoh's listen-on-all)."""
+    out = zenoh.Config()
+    for path, value in config.settings().items():
+        out.insert_json5(path, json.dumps(value))
+    return out
+
+
+class ZenohTransport(TransportCore):
+    """A node on the zenoh network (see :class:`~onboard.transport.base.Transport`)."""
+
+    def __init__(self, config: ZenohConfig, node_id: str, *, clock: Clock) -> None:
+        super().__init__(node_id, clock=clock)
+        self.config = config
+        self._session: zenoh.Session | None = None
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._publishers_lock = threading.Lock()
+        self._encoding = zenoh.Encoding(ENCODING)
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The open zenoh session (for diagnostics and what this seam does not cover)."""
+        if self._session is None:
+            raise TransportStateError("use the session", "not open")
+        return self._session
+
+    def peers(self) -> list[str]:
+        """The zenoh ids of the peers this session is connected to (diagnostics)."""
+        return sorted(str(z) for z in self.session.info.peers_zid())
+
+    def _open(self) -> None:
+        try:
+            self._session = zenoh.open(zenoh_config(self.config))
+        except zenoh.ZError as exc:
+            raise TransportOpenError(self.config.endpoints, str(exc).split(" at /")[0]) from None
+
+    def _close(self) -> None:
+        publishers, self._publishers = self._publishers, {}
+        for p in publishers.values():
+            p.undeclare()
+        session, self._session = self._session, None
+        if session is not None:
+            session.close()
+
+    def _put(self, key: str, data: bytes) -> None:
+        pub = self._publishers.get(key)
+        if pub is None:
+            with self._publishers_lock:
+                pub = self._publishers.get(key)
+                if pub is None:
+                    pub = self.session.declare_publisher(key, encoding=self._encoding)
+                    self._publishers[key] = pub
+        pub.put(data)
+
+    def _subscribe(self, key_expr: str, deliver: RawDeliver) -> Callable[[], None]:
+        put = zenoh.SampleKind.PUT
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            if sample.kind == put:  # a DELETE carries no message
+                deliver(str(sample.key_expr), sample.payload.to_bytes())
+
+        return self.session.declare_subscriber(key_expr, on_sample).undeclare
+
+    def _declare_token(self, key: str) -> Callable[[], None]:
+        return self.session.liveliness().declare_token(key).undeclare
+
+    def _alive(self, key_expr: str, timeout_s: float) -> list[str]:
+        replies = self.session.liveliness().get(key_expr, timeout=timeout_s)
+        return [str(r.ok.key_expr) for r in replies if r.ok is not None]
+
+    def _subscribe_liveliness(
+        self, key_expr: str, deliver: RawLiveliness, history: bool
+    ) -> Callable[[], None]:
+        put = zenoh.SampleKind.PUT
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            deliver(str(sample.key_expr), sample.kind == put)
+
+        sub = self.session.liveliness().declare_subscriber(key_expr, on_sample, history=history)
+        return sub.undeclare
