@@ -42,7 +42,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckSpec, build_epuck, drive
-from onboard.objects import quat_multiply, rotated_half_extents
+from onboard.geometry import quat_from_yaw, quat_multiply
+from onboard.objects import rotated_half_extents
 from onboard.physics import PhysicsConfig, PhysicsWorld
 
 if TYPE_CHECKING:
@@ -281,10 +282,6 @@ def _read_state(client: int, body: int, out: np.ndarray) -> None:
     out[13:16] = ang
 
 
-def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
-    return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
-
-
 def _transform_robot_log(settle: np.ndarray, xy: tuple[float, float], yaw: float) -> np.ndarray:
     """Move a robot log recorded at the origin facing +x to a start pose (rigid motion)."""
     import pybullet as p
@@ -295,7 +292,7 @@ def _transform_robot_log(settle: np.ndarray, xy: tuple[float, float], yaw: float
     out[:, 0:3] = settle[:, 0:3] @ rot.T + np.array([xy[0], xy[1], 0.0])
     out[:, 10:13] = settle[:, 10:13] @ rot.T
     out[:, 13:16] = settle[:, 13:16] @ rot.T
-    qz = _yaw_quat(yaw)
+    qz = quat_from_yaw(yaw)
     for i in range(settle.shape[0]):
         _, q = p.multiplyTransforms((0, 0, 0), qz, (0, 0, 0), tuple(settle[i, 6:10]))
         out[i, 6:10] = q
@@ -397,7 +394,7 @@ class _ProtocolWorld:
         self.world.restore_state(settle.state_id)
         pos, orn = settle.robot_pose
         yaw = g.robot_yaw_rad
-        _, q = p.multiplyTransforms((0, 0, 0), _yaw_quat(yaw), (0, 0, 0), orn)
+        _, q = p.multiplyTransforms((0, 0, 0), quat_from_yaw(yaw), (0, 0, 0), orn)
         rel = np.array(pos[:2]) - np.array(self.PARK_XY_M)
         cy, sy = math.cos(yaw), math.sin(yaw)
         x = g.robot_xy_m[0] + cy * rel[0] - sy * rel[1]

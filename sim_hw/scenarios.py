@@ -57,7 +57,7 @@ import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckSpec
 from onboard.errors import ConfigError
-from onboard.geometry import Pose2D
+from onboard.geometry import Pose2D, quat_from_yaw, quat_multiply, quat_to_matrix
 from onboard.objects import (
     NAMED_MESHES,
     ObjectSpec,
@@ -65,15 +65,11 @@ from onboard.objects import (
     catalogue,
     import_obj,
     pybullet_data_path,
-    quat_multiply,
     sphere_spec,
 )
-from onboard.obstruction.utility import (  # _body_points: the hull the footprints use
-    Arena,
-    UtilityEvaluator,
-    WidestPath,
-    _body_points,
-)
+from onboard.obstruction.arena import Arena
+from onboard.obstruction.footprint import body_points
+from onboard.obstruction.utility import UtilityEvaluator, WidestPath
 from onboard.obstruction.world import ObstructionScene, PlacedObject, resting_pose
 
 __all__ = [
@@ -143,17 +139,6 @@ def _scaled_mesh(object_id: str, relative_path: str, size_m: Sequence[float]) ->
     return import_obj(path, scale=scale, object_id=object_id)
 
 
-def _rot(q: Sequence[float]) -> np.ndarray:
-    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def _place(
     spec: ObjectSpec,
     x_m: float,
@@ -172,9 +157,9 @@ def _place(
         return resting_pose(spec, x_m, y_m, yaw)
     tilt = np.asarray(tilt_xyzw, dtype=float)
     tilt = tuple(float(v) for v in tilt / np.linalg.norm(tilt))
-    q = quat_multiply((0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)), tilt)
-    rot = _rot(q)
-    pts = _body_points(spec) @ rot.T  # hull points relative to the centre of mass
+    q = quat_multiply(quat_from_yaw(yaw), tilt)
+    rot = quat_to_matrix(q)
+    pts = body_points(spec) @ rot.T  # hull points relative to the centre of mass
     centre = (pts.max(axis=0) + pts.min(axis=0)) / 2.0
     pos = (x_m - float(centre[0]), y_m - float(centre[1]), -float(pts[:, 2].min()))
     return PlacedObject(spec, pos, q)
@@ -552,7 +537,7 @@ def draw_scenario(scene: ObstructionScene, path: str | os.PathLike[str]) -> str:
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle
 
-    from onboard.obstruction.utility import draw
+    from onboard.obstruction.drawing import draw
 
     result = initial_utility(scene)
     fig, ax = plt.subplots(figsize=(9.0, 3.4))

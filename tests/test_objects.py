@@ -1,4 +1,4 @@
-"""Tests of the object catalogue (onboard/objects.py): ids, determinism, volumes and
+"""Tests of the object catalogue (onboard/objects/): ids, determinism, volumes and
 masses, bad input, and body placement in PyBullet."""
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""The widest-path utility (thesis §3.1): hand-made maps with known answers."""
+"""The widest-path utility (thesis §3.1): hand-made maps with known answers; footprints
+and the map's picture."""
 
 from __future__ import annotations
 
@@ -10,17 +11,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from onboard.epuck import EPUCK1
 from onboard.errors import ConfigError
+from onboard.geometry import quat_from_yaw
 from onboard.objects import box_spec, build_body, complex_catalogue, sphere_spec
-from onboard.obstruction.utility import (
-    SPHERE_POLYGON_SIDES,
-    Arena,
-    UtilityEvaluator,
-    draw,
-    footprint,
-    reachable,
-    widest_path,
-)
+from onboard.obstruction.arena import Arena
+from onboard.obstruction.drawing import draw
+from onboard.obstruction.footprint import SPHERE_POLYGON_SIDES, footprint
+from onboard.obstruction.utility import UtilityEvaluator, reachable, widest_path
 
 R = 0.005  # default resolution
 ROBOT = 0.07
@@ -28,10 +26,6 @@ ROBOT = 0.07
 
 def rect(x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
     return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
-
-
-def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
-    return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
 
 
 def signed_area(poly: np.ndarray) -> float:
@@ -97,6 +91,13 @@ def test_a_five_centimetre_gap_is_not_passable_for_an_epuck():
     assert res.score == pytest.approx(0.05 / ROBOT, abs=2 * R / ROBOT)  # ≈ 0.71
 
 
+def test_the_default_robot_width_is_the_epuck_models():
+    # One definition of the robot's width: the e-puck model, 7 cm (the thesis' width_robot).
+    assert EPUCK1.width_m == ROBOT
+    assert UtilityEvaluator(CORRIDOR).robot_width_m == EPUCK1.width_m
+    assert widest_path(CORRIDOR, []).robot_width_m == EPUCK1.width_m
+
+
 def test_of_two_gaps_the_wider_one_is_chosen():
     # Gaps of 0.08 m (bottom, y in [-0.15, -0.07]) and 0.12 m (top, y in [0.03, 0.15]).
     res = widest_path(CORRIDOR, [rect(-0.05, 0.05, -0.07, 0.03)])
@@ -128,7 +129,7 @@ def test_a_narrow_straight_gap_loses_to_a_wider_detour():
 
 def test_a_box_rotated_by_45_degrees_leaves_gaps_set_by_its_diagonal():
     spec = box_spec("box", (0.05, 0.05, 0.02))
-    poly = footprint(spec, (0.0, 0.0, 0.02), yaw_quaternion(math.pi / 4))
+    poly = footprint(spec, (0.0, 0.0, 0.02), quat_from_yaw(math.pi / 4))
     assert len(poly) == 4
     assert np.abs(poly).max(axis=0) == pytest.approx([0.05 * math.sqrt(2)] * 2)
     res = widest_path(CORRIDOR, [poly])
@@ -207,7 +208,7 @@ def test_mesh_footprints_lie_within_the_pybullet_aabb_and_contain_its_centre(
     assert len(meshes) == 4
     for yaw in (0.0, 0.9):
         for spec in meshes:
-            q = yaw_quaternion(yaw)
+            q = quat_from_yaw(yaw)
             body = build_body(pybullet_client, spec, (0.1, -0.2, 0.3), q)
             pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=pybullet_client)
             lo, hi = (np.asarray(v[:2]) for v in p.getAABB(body, physicsClientId=pybullet_client))
@@ -237,8 +238,8 @@ def test_a_mesh_footprint_is_placed_by_the_centre_of_mass_not_the_bbox_centre(me
 
 def test_a_footprint_turns_with_the_yaw_of_the_object(meshes):
     spec = meshes[0]
-    a = footprint(spec, (0.0, 0.0, 0.0), yaw_quaternion(0.0))
-    b = footprint(spec, (0.0, 0.0, 0.0), yaw_quaternion(0.7))
+    a = footprint(spec, (0.0, 0.0, 0.0), quat_from_yaw(0.0))
+    b = footprint(spec, (0.0, 0.0, 0.0), quat_from_yaw(0.7))
     c, s = math.cos(0.7), math.sin(0.7)
     turned = a @ np.array([[c, s], [-s, c]])
     assert np.sort(np.linalg.norm(b, axis=1)) == pytest.approx(
@@ -356,7 +357,7 @@ boxes = st.lists(
 
 def box_polygons(spec_list):
     return [
-        footprint(box_spec("b", (hx, hy, 0.02)), (x, y, 0.02), yaw_quaternion(yaw))
+        footprint(box_spec("b", (hx, hy, 0.02)), (x, y, 0.02), quat_from_yaw(yaw))
         for x, y, hx, hy, yaw in spec_list
     ]
 

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckSpec, drive
-from onboard.geometry import Pose2D
+from onboard.geometry import Pose2D, quat_from_yaw
 from onboard.obstruction.actions import PushAction
 from onboard.obstruction.utility import Reachability, UtilityEvaluator, WidestPath
 from onboard.obstruction.world import ObstructionScene, PlacedObject, build_scene
@@ -198,7 +198,7 @@ class Imagination:
         p.resetBasePositionAndOrientation(
             rb.body_id,
             (target.x_m, target.y_m, z),
-            (0.0, 0.0, math.sin(target.yaw_rad / 2), math.cos(target.yaw_rad / 2)),
+            quat_from_yaw(target.yaw_rad),
             physicsClientId=c,
         )
         p.resetBaseVelocity(rb.body_id, (0, 0, 0), (0, 0, 0), physicsClientId=c)

@@ -17,8 +17,7 @@ from typing import Any
 
 from onboard.errors import ConfigError
 from onboard.manifest import read_versioned_json
-from onboard.obstruction.actions import DIRECTION_NAMES, PushAction
-from onboard.obstruction.imagination import Imagination, ImaginedState
+from onboard.obstruction.actions import PushAction
 from onboard.obstruction.world import ObstructionScene
 
 __all__ = [
@@ -82,55 +81,3 @@ def plan_actions(
         except ValueError as exc:
             raise ConfigError(f"action {k}: {exc}", subject=source) from None
     return acts
-
-def draw_plan(
-    scene: ObstructionScene,
-    before: ImaginedState,
-    after: ImaginedState,
-    path: str | Path,
-    *,
-    title: str = "",
-    actions: list[dict[str, Any]] | None = None,
-) -> Path:
-    """Top-down before/after picture with the widest path and its narrowest gap, the
-    objects numbered as the plan's actions name them, a legend, and (with ``actions``,
-    the plan document's) the pushes listed in order."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from onboard.obstruction.utility import draw
-
-    im = Imagination(scene)  # geometry only: a picture needs no physics world
-    panels = [(before, "before"), (after, "after the plan")]
-    n_lines = len(actions) if actions else 0
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6.4 + 0.18 * n_lines))
-    for ax, (state, label) in zip(axes, panels, strict=True):
-        res = im.utility(state, with_path=True)
-        draw(ax, scene.arena, im.footprints(state), res, title=f"{label}: score {res.score:.2f}")
-        ax.plot(state.robot.x_m, state.robot.y_m, "o", color="tab:green", ms=6, label="robot")
-        for i, (x, y, _) in enumerate(state.positions_m):
-            ax.annotate(
-                f"o{i}", (x, y), ha="center", va="center", fontsize=8, fontweight="bold",
-                zorder=6,
-            )  # fmt: skip
-        ax.set_aspect("equal")
-    handles, labels = axes[0].get_legend_handles_labels()
-    seen = dict(zip(labels, handles, strict=True))
-    fig.legend(
-        seen.values(), seen.keys(), loc="upper right", fontsize=8, ncols=len(seen), frameon=False
-    )
-    if actions:
-        text = "   ".join(
-            f"{k + 1}. o{a['object_index']} towards {DIRECTION_NAMES[a['direction']]}, "
-            f"offset {a['offset']:+.1f}, {a['duration_s']:g} s"
-            for k, a in enumerate(actions)
-        )
-        fig.text(0.5, 0.01, f"pushes: {text}", ha="center", va="bottom", fontsize=8, wrap=True)
-    fig.suptitle(title or scene.name, x=0.02, ha="left")
-    fig.tight_layout(rect=(0, 0.04 if actions else 0, 1, 0.95))
-    out = Path(path)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out

@@ -3,8 +3,10 @@
 This module owns the *utility* the planner maximises. Thesis §3.1: a state scores
 ``width_min / width_robot``, where ``width_min`` is the smallest gap along the best
 path from the robot to the far side of the obstruction, 0 when there is no path, so
-that a score ≥ 1 means a robot can pass. The map is 2D: every object's mesh loses its
-Z (:func:`footprint`).
+that a score ≥ 1 means a robot can pass. The map is 2D: the arena
+(:mod:`onboard.obstruction.arena`) and the objects' footprints, their meshes without Z
+(:mod:`onboard.obstruction.footprint`). ``width_robot`` defaults to the e-puck's
+(:data:`onboard.epuck.EPUCK1`).
 
 Where this goes beyond the thesis, which leaves path planning open:
 
@@ -46,233 +48,27 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
-from scipy.spatial import ConvexHull, QhullError
 
+from onboard.epuck import EPUCK1
 from onboard.errors import ConfigError
-from onboard.objects import ObjectSpec, _parse_obj, _rotation_matrix
-
-if TYPE_CHECKING:
-    from matplotlib.axes import Axes
+from onboard.obstruction.arena import Arena, Point, Rect
 
 __all__ = [
-    "DEFAULT_RESOLUTION_M",
-    "EPUCK_WIDTH_M",
-    "SPHERE_POLYGON_SIDES",
-    "Arena",
     "ClearanceMap",
     "Reachability",
     "UtilityEvaluator",
     "WidestPath",
-    "draw",
-    "footprint",
     "reachable",
     "widest_path",
 ]
 
-DEFAULT_RESOLUTION_M = 0.005
-"""Grid cell edge (m): 14 cells across an e-puck."""
-
-EPUCK_WIDTH_M = 0.07
-"""Width of an e-puck travelling forwards (m), the thesis' width_robot."""
-
-SPHERE_POLYGON_SIDES = 24
-"""Sides of the regular polygon standing in for a sphere's (disc) footprint."""
-
-Rect = tuple[float, float, float, float]  # (x_min, x_max, y_min, y_max), metres
-Point = tuple[float, float]
-
-_TILT_QUANTUM = 1e-3  # footprint cache key: world-up in body frame, rounded (≈ 0.06°)
 _SQRT2 = math.sqrt(2.0)
-
-
-# --------------------------------------------------------------------------- footprints
-
-
-def footprint(
-    spec: ObjectSpec,
-    position_m: Sequence[float],
-    orientation_xyzw: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
-) -> np.ndarray:
-    """The object's outline on the ground: a (K, 2) convex polygon, counter-clockwise.
-
-    ``position_m`` and ``orientation_xyzw`` are the pose of the *body frame* (origin at
-    the centre of mass), as PyBullet's ``getBasePositionAndOrientation`` reports it;
-    note that :func:`onboard.objects.build_body` is given the bounding-box centre
-    instead. The Z of every point is dropped (thesis §3.1): boxes give the hull of their
-    8 rotated corners, meshes the hull of their projected vertices (the shape PyBullet
-    simulates is the convex hulls of the OBJ's groups, whose projection has the same
-    hull), spheres a regular :data:`SPHERE_POLYGON_SIDES`-gon circumscribing the disc
-    (it contains the disc and overshoots by < 1 % of the radius).
-
-    The hull is cached per (spec, tilt): a pose is a tilt (which way is up in the body
-    frame, rounded to 1e-3) followed by a yaw about the world vertical, and only the
-    yaw and the translation are applied per call, so no qhull call is made for an
-    object resting in an orientation already seen.
-    """
-    pos = np.asarray(position_m, dtype=float)
-    rot = _rotation_matrix(orientation_xyzw)
-    if spec.kind == "sphere":
-        centre = pos[:2] + (rot @ np.asarray(spec.bbox_center_m))[:2]
-        return centre + _unit_polygon() * float(spec.radius_m)  # type: ignore[arg-type]
-    up = rot[2, :]  # world +Z expressed in the body frame: invariant under world yaw
-    key = tuple(float(v) for v in np.round(up / _TILT_QUANTUM).astype(np.int64))
-    hull2d, tilt = _tilted_hull(spec, key)  # type: ignore[arg-type]
-    yaw_rot = rot @ tilt.T  # ≈ a rotation about world Z
-    yaw = math.atan2(yaw_rot[1, 0], yaw_rot[0, 0])
-    c, s = math.cos(yaw), math.sin(yaw)
-    return hull2d @ np.array([[c, s], [-s, c]]) + pos[:2]
-
-
-@lru_cache(maxsize=1)
-def _unit_polygon() -> np.ndarray:
-    k = np.arange(SPHERE_POLYGON_SIDES)
-    angles = 2.0 * math.pi * (k + 0.5) / SPHERE_POLYGON_SIDES
-    circumradius = 1.0 / math.cos(math.pi / SPHERE_POLYGON_SIDES)
-    poly = circumradius * np.stack([np.cos(angles), np.sin(angles)], axis=1)
-    poly.setflags(write=False)
-    return poly
-
-
-@lru_cache(maxsize=512)
-def _body_points(spec: ObjectSpec) -> np.ndarray:
-    """Points (body frame, m) whose convex hull is the object's (3D) convex hull."""
-    if spec.kind == "box":
-        half = np.asarray(spec.half_extents_m)
-        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-        return signs * half + np.asarray(spec.bbox_center_m)
-    mesh = _parse_obj(str(spec.mesh_path))
-    used = mesh.vertices[np.unique(mesh.triangles)]
-    # The body frame is the file's frame scaled, with the file's origin at mesh_offset_m.
-    pts = used * np.asarray(spec.mesh_scale) + np.asarray(spec.mesh_offset_m)
-    try:
-        return pts[ConvexHull(pts).vertices]
-    except QhullError:  # flat or degenerate: keep every vertex
-        return pts
-
-
-def _swing(up: np.ndarray) -> np.ndarray:
-    """The smallest rotation S with S · up = +Z (so that S⁻¹ is a pure tilt)."""
-    z = np.array([0.0, 0.0, 1.0])
-    axis = np.cross(up, z)
-    sin_a, cos_a = float(np.linalg.norm(axis)), float(up @ z)
-    if sin_a < 1e-12:
-        return np.eye(3) if cos_a > 0 else np.diag([1.0, -1.0, -1.0])
-    k = axis / sin_a
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + sin_a * kx + (1 - cos_a) * (kx @ kx)
-
-
-@lru_cache(maxsize=8192)
-def _tilted_hull(spec: ObjectSpec, up_key: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """The projected hull (K, 2, counter-clockwise) of the object tilted so that
-    ``up_key`` (world up in body frame, quantised) points up, and that tilt."""
-    up = np.asarray(up_key, dtype=float)
-    up /= np.linalg.norm(up)
-    tilt = _swing(up)
-    xy = (_body_points(spec) @ tilt.T)[:, :2]
-    try:
-        hull = xy[ConvexHull(xy).vertices]  # qhull orders 2D hulls counter-clockwise
-    except QhullError:  # a needle seen end-on: a tiny square around its points
-        c = xy.mean(axis=0)
-        hull = c + 1e-4 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
-    hull.setflags(write=False)
-    tilt.setflags(write=False)
-    return hull, tilt
-
-
-# --------------------------------------------------------------------------- the map
-
-
-def _check_rect(name: str, rect: Sequence[float]) -> Rect:
-    if len(rect) != 4 or not all(math.isfinite(float(v)) for v in rect):
-        raise ConfigError(
-            f"{name} {tuple(rect)!r} must be four finite numbers",
-            subject="arena",
-            hint="give (x_min, x_max, y_min, y_max) in metres",
-        )
-    x0, x1, y0, y1 = (float(v) for v in rect)
-    if not (x0 < x1 and y0 < y1):
-        raise ConfigError(
-            f"{name} {tuple(rect)!r} is empty",
-            subject="arena",
-            hint="give (x_min, x_max, y_min, y_max) with x_min < x_max and y_min < y_max",
-        )
-    return (x0, x1, y0, y1)
-
-
-@dataclass(frozen=True)
-class Arena:
-    """The static part of an obstruction's 2D map.
-
-    An obstruction scenario is typically a corridor along +x (:meth:`corridor`): walls
-    along its sides, objects blocking it around x = 0, robots starting at x < 0 and the
-    goal the far side. The bounds count as walls.
-    """
-
-    bounds: Rect  # (x_min, x_max, y_min, y_max), m; outside is blocked
-    start: Rect  # where robots start (same layout), m
-    goal: Rect  # the far side of the obstruction (same layout), m
-    walls: tuple[tuple[Point, ...], ...] = ()  # static obstacles: polygons (any, non-crossing), m
-    resolution_m: float = DEFAULT_RESOLUTION_M  # grid cell edge
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "bounds", _check_rect("bounds", self.bounds))
-        object.__setattr__(self, "start", _check_rect("start region", self.start))
-        object.__setattr__(self, "goal", _check_rect("goal region", self.goal))
-        walls = []
-        for k, w in enumerate(self.walls):
-            pts = np.asarray(w, dtype=float)
-            if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3 or not np.isfinite(pts).all():
-                raise ConfigError(
-                    f"wall {k} is not a polygon of at least 3 finite (x, y) points",
-                    subject="arena",
-                )
-            walls.append(tuple((float(x), float(y)) for x, y in pts))
-        object.__setattr__(self, "walls", tuple(walls))
-        r = self.resolution_m
-        if not (isinstance(r, int | float) and math.isfinite(r) and r > 0):
-            raise ConfigError(f"resolution_m {r!r} must be positive", subject="arena")
-        x0, x1, y0, y1 = self.bounds
-        if (x1 - x0) / r * (y1 - y0) / r > 4e6:
-            raise ConfigError(
-                f"the grid would have {(x1 - x0) * (y1 - y0) / r**2:.3g} cells",
-                subject="arena",
-                hint="use a coarser resolution_m or smaller bounds",
-            )
-
-    @classmethod
-    def corridor(
-        cls,
-        length_m: float = 1.0,
-        width_m: float = 0.3,
-        *,
-        arena_width_m: float | None = None,
-        end_zone_m: float = 0.15,
-        resolution_m: float = DEFAULT_RESOLUTION_M,
-    ) -> Arena:
-        """A corridor along +x centred on the origin: ``length_m`` long, ``width_m``
-        wide; the start region is its first ``end_zone_m``, the goal its last. With
-        ``arena_width_m`` wider than the corridor, walls fill the sides."""
-        half_l, half_w = length_m / 2.0, width_m / 2.0
-        half_a = half_w if arena_width_m is None else arena_width_m / 2.0
-        walls: list[tuple[Point, ...]] = []
-        if half_a > half_w:
-            for lo, hi in ((half_w, half_a), (-half_a, -half_w)):
-                walls.append(((-half_l, lo), (half_l, lo), (half_l, hi), (-half_l, hi)))
-        return cls(
-            bounds=(-half_l, half_l, -half_a, half_a),
-            start=(-half_l, -half_l + end_zone_m, -half_w, half_w),
-            goal=(half_l - end_zone_m, half_l, -half_w, half_w),
-            walls=tuple(walls),
-            resolution_m=resolution_m,
-        )
 
 
 # --------------------------------------------------------------------------- results
@@ -335,7 +131,7 @@ class UtilityEvaluator:
     def __init__(
         self,
         arena: Arena,
-        robot_width_m: float = EPUCK_WIDTH_M,
+        robot_width_m: float = EPUCK1.width_m,
         resolution_m: float | None = None,
     ) -> None:
         if resolution_m is not None and resolution_m != arena.resolution_m:
@@ -505,7 +301,7 @@ def widest_path(
     arena: Arena,
     obstacles: Sequence[np.ndarray],
     *,
-    robot_width_m: float = EPUCK_WIDTH_M,
+    robot_width_m: float = EPUCK1.width_m,
     with_path: bool = True,
     start_xy: Sequence[float] | None = None,
 ) -> WidestPath:
@@ -529,7 +325,7 @@ def reachable(
     from_xy: Sequence[float],
     to_xy: Sequence[float],
     *,
-    robot_width_m: float = EPUCK_WIDTH_M,
+    robot_width_m: float = EPUCK1.width_m,
     snap_m: float | None = None,
     with_path: bool = False,
 ) -> Reachability:
@@ -865,72 +661,3 @@ def _gap_segment(
     near = c + u * (math.sqrt(k) - 0.5) * r
     far = near - u * width_m
     return ((float(near[0]), float(near[1])), (float(far[0]), float(far[1])))
-
-
-# --------------------------------------------------------------------------- pictures
-
-
-def draw(
-    ax: Axes,
-    arena: Arena,
-    obstacles: Sequence[np.ndarray],
-    result: WidestPath | None = None,
-    *,
-    title: str | None = None,
-    obstacle_color: str = "tab:orange",
-    path_color: str = "tab:blue",
-) -> Axes:
-    """Draw the map on matplotlib axes: bounds, start and goal regions, walls, object
-    polygons, and (with ``result``) the widest path with its narrowest gap marked by a
-    segment of length ``width_m`` and a label with the width and the score."""
-    from matplotlib.patches import Polygon, Rectangle
-
-    x0, x1, y0, y1 = arena.bounds
-    ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="black", lw=1.5))
-    for rect, colour, name in (
-        (arena.start, "tab:green", "start"),
-        (arena.goal, "tab:red", "goal"),
-    ):
-        ax.add_patch(
-            Rectangle(
-                (rect[0], rect[2]), rect[1] - rect[0], rect[3] - rect[2],
-                fc=colour, alpha=0.12, ec=colour, lw=0.8, label=name,
-            )
-        )  # fmt: skip
-    for wall in arena.walls:
-        ax.add_patch(Polygon(np.asarray(wall), closed=True, fc="0.55", ec="0.3"))
-    for poly in obstacles:
-        ax.add_patch(Polygon(np.asarray(poly), closed=True, fc=obstacle_color, ec="black", lw=0.6))
-    if result is not None and result.path:
-        p = np.asarray(result.path)
-        ax.plot(p[:, 0], p[:, 1], color=path_color, lw=1.5, label="widest path")
-    if result is not None and result.gap is not None and result.bottleneck_xy is not None:
-        g = np.asarray(result.gap)
-        ax.plot(
-            g[:, 0], g[:, 1], color="crimson", lw=2.5, solid_capstyle="butt",
-            label="narrowest gap",
-        )  # fmt: skip
-        bx, by = result.bottleneck_xy
-        ax.annotate(
-            f"{result.width_m * 1000:.0f} mm, score {result.score:.2f}",
-            (bx, by),
-            xytext=(6, 6),
-            textcoords="offset points",
-            color="crimson",
-            fontsize=8,
-            bbox={"fc": "white", "ec": "none", "alpha": 0.85, "pad": 1.0},
-            zorder=5,
-        )
-    elif result is not None:
-        ax.text(
-            0.01, 0.99, f"width {result.width_m * 1000:.0f} mm, score {result.score:.2f}",
-            transform=ax.transAxes, va="top", fontsize=8,
-        )  # fmt: skip
-    ax.set_xlim(x0 - 0.02, x1 + 0.02)
-    ax.set_ylim(y0 - 0.02, y1 + 0.02)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    if title:
-        ax.set_title(title)
-    return ax

@@ -6,7 +6,7 @@ world and ``sim-hw execute`` all build their PyBullet world with :func:`build_sc
 from an :class:`ObstructionScene`.
 
 * An object's pose is its **body frame** pose (origin at the centre of mass), as
-  PyBullet reports it and :func:`onboard.obstruction.utility.footprint` takes it.
+  PyBullet reports it and :func:`onboard.obstruction.footprint.footprint` takes it.
 * Walls are the arena's polygons (convex), extruded to :data:`WALL_HEIGHT_M` as static
   bodies; the arena bounds are walls too (the utility treats them so).
 * The frontier runs along +x: robots start in ``arena.start``, the far side is
@@ -28,9 +28,10 @@ import numpy as np
 
 from onboard.epuck import EPUCK1, EPuckBody, EPuckSpec, build_epuck
 from onboard.errors import ConfigError
-from onboard.geometry import Pose2D
+from onboard.geometry import Pose2D, quat_from_yaw, quat_to_matrix
 from onboard.objects import ObjectSpec, build_body
-from onboard.obstruction.utility import Arena, footprint
+from onboard.obstruction.arena import Arena
+from onboard.obstruction.footprint import footprint
 from onboard.physics import PhysicsWorld
 
 __all__ = [
@@ -75,7 +76,7 @@ class PlacedObject:
 
 def resting_pose(spec: ObjectSpec, x_m: float, y_m: float, yaw_rad: float = 0.0) -> PlacedObject:
     """The object standing on its bottom bbox face at (x, y) with the given yaw."""
-    q = (0.0, 0.0, math.sin(yaw_rad / 2.0), math.cos(yaw_rad / 2.0))
+    q = quat_from_yaw(yaw_rad)
     c = spec.bbox_center_m
     half = spec.bbox_half_extents_m
     # Body origin so that the bbox bottom touches z = 0 and its centre is over (x, y).
@@ -202,15 +203,13 @@ def build_scene(
     bound_walls: bool = True,
 ) -> BuiltScene:
     """Build walls, objects and (optionally) the robots of ``scene`` in ``world``."""
-    import pybullet as p
-
     c = world.client_id
     walls = [_wall_body(c, w) for w in scene.arena.walls]
     if bound_walls:
         walls += [_wall_body(c, w) for w in _bound_walls(scene.arena)]
     ids = []
     for o in scene.objects:
-        rot = np.array(p.getMatrixFromQuaternion(o.orientation_xyzw)).reshape(3, 3)
+        rot = quat_to_matrix(o.orientation_xyzw)
         centre = np.asarray(o.position_m) + rot @ np.asarray(o.spec.bbox_center_m)
         ids.append(build_body(c, o.spec, tuple(centre), o.orientation_xyzw))
     robots = []

@@ -37,6 +37,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from onboard.errors import ConfigError
+from onboard.geometry import quats_from_yaw, quats_multiply
 from onboard.protocol import FIELDS
 
 __all__ = [
@@ -75,20 +76,6 @@ def feature_count(view: str) -> int:
 
 
 # -- quaternions (x, y, z, w), vectorised over leading axes ---------------------------------
-
-
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
 
 
 def _qconj(q: np.ndarray) -> np.ndarray:
@@ -155,7 +142,7 @@ def run_features(
     # rot maps frame coordinates to world: world = rot @ frame
     rot = np.zeros((len(yaw), 3, 3))
     rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = c, -sn, sn, c, 1.0
-    q_f = np.stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)], -1)
+    q_f = quats_from_yaw(yaw)
 
     def to_frame(v: np.ndarray) -> np.ndarray:  # v: (runs, times, bodies, 3)
         return np.einsum("rji,rtbj->rtbi", rot, v)
@@ -166,7 +153,7 @@ def run_features(
     q_t = quat[:, ti]  # (runs, times, bodies, 4)
     q_0 = quat[:, t0][:, None]  # (runs, 1, bodies, 4)
     qf = q_f[:, None, None, :]
-    q_rel = _qmul(_qmul(_qmul(_qconj(qf), q_t), _qconj(q_0)), qf)
+    q_rel = quats_multiply(quats_multiply(quats_multiply(_qconj(qf), q_t), _qconj(q_0)), qf)
     q_rel = np.where(q_rel[..., 3:4] < 0.0, -q_rel, q_rel)
     parts = {"p": p_f, "e": _euler_xyz(q_rel), "q": q_rel, "l": l_f, "a": a_f}
     out = np.concatenate([parts[ch] for ch in _ORDER if ch in view], axis=-1)
