@@ -147,8 +147,7 @@ def _load_memories(args: argparse.Namespace, session: Any) -> tuple[Any, Any]:
     keep = None
     if args.remember:
         same = (
-            recall_from is not None
-            and Path(args.remember).resolve() == Path(args.memory).resolve()
+            recall_from is not None and Path(args.remember).resolve() == Path(args.memory).resolve()
         )
         if same:
             keep = recall_from

@@ -1,11 +1,10 @@
 """The e-puck: one model, used by the emulated hardware (sim_hw) and by the imagination.
 
-Facts (DESIGN.md, "The e-puck"; e-puck documentation, the Webots model and the gctronic
-driver): body Ø 70 mm, height ≈ 50 mm, mass 150 g (e-puck2: 130 g); wheel Ø 41 mm;
-wheel separation 53 mm; stepper motors with 1000 steps per wheel revolution; max 1000
-steps/s on the e-puck1 (= 6.28 rad/s ≈ 0.129 m/s), 1100 on the e-puck2 firmware; eight
-IR proximity sensors at radius 35 mm with the Webots raw-value table; two passive
-casters.
+Facts (from the e-puck documentation, the Webots model and the gctronic driver): body
+Ø 70 mm, height ≈ 50 mm, mass 150 g (e-puck2: 130 g); wheel Ø 41 mm; wheel separation
+53 mm; stepper motors with 1000 steps per wheel revolution; max 1000 steps/s on the
+e-puck1 (= 6.28 rad/s ≈ 0.129 m/s), 1100 on the e-puck2 firmware; eight IR proximity
+sensors at radius 35 mm with the Webots raw-value table; two passive casters.
 
 The thesis used V-REP's default e-puck (§4.3); this is the PyBullet equivalent. Choices
 the sources leave open, and why:

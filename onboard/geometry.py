@@ -31,10 +31,24 @@ __all__ = [
     "quat_to_matrix",
     "quats_from_yaw",
     "quats_multiply",
+    "wrap_angle_rad",
+    "yaw_from_quat",
 ]
 
 Quaternion = tuple[float, float, float, float]
 """A rotation as ``(x, y, z, w)``."""
+
+
+def wrap_angle_rad(a_rad: float) -> float:
+    """``a_rad`` wrapped into [-π, π)."""
+    return (a_rad + math.pi) % (2 * math.pi) - math.pi
+
+
+def yaw_from_quat(q: Sequence[float]) -> float:
+    """The yaw (rotation about +z) of the rotation ``q`` = (x, y, z, w): the heading of
+    the body's x axis projected on the ground."""
+    qx, qy, qz, qw = q
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from onboard.epuck import EPUCK1, EPuckSpec, ir_raw_from_distance
+from onboard.geometry import wrap_angle_rad
 from onboard.physics import PhysicsConfig, PhysicsWorld
 from sim_hw.hardware import EmulatedEPuck
 
@@ -97,7 +98,7 @@ def _spin_rate(spec: EPuckSpec, cfg: PhysicsConfig) -> float:
         for _ in range(n):
             bot.step()
             yaw = bot.ground_truth_pose().yaw_rad
-            total += (yaw - prev + math.pi) % (2 * math.pi) - math.pi
+            total += wrap_angle_rad(yaw - prev)
             prev = yaw
         return total / (n * cfg.timestep_s)
 

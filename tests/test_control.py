@@ -30,10 +30,10 @@ from onboard.control import (
     Status,
 )
 from onboard.control.fakes import FakeEPuck, run_behaviour
-from onboard.control.kinematics import body_velocity, wheel_steps_s, wrap_angle_rad
+from onboard.control.kinematics import body_velocity, wheel_steps_s
 from onboard.epuck import EPUCK1, EPUCK2
 from onboard.errors import ConfigError
-from onboard.geometry import Pose2D
+from onboard.geometry import Pose2D, wrap_angle_rad
 from onboard.hardware import EPuckHardware, WheelCommand, read_hardware
 
 PERIOD_S = CONTROL_PERIOD_S

@@ -21,10 +21,10 @@ from collections.abc import Sequence
 
 from onboard.clock import ManualClock
 from onboard.control.behaviour import Behaviour, Status
-from onboard.control.kinematics import body_velocity, wrap_angle_rad
+from onboard.control.kinematics import body_velocity
 from onboard.control.motion import CONTROL_PERIOD_S
 from onboard.epuck import EPUCK1, IR_TABLE_M_RAW, EPuckSpec
-from onboard.geometry import Pose2D
+from onboard.geometry import Pose2D, wrap_angle_rad
 from onboard.hardware import WheelCommand
 
 __all__ = ["FakeEPuck", "run_behaviour"]

@@ -8,11 +8,9 @@ positive); the motors take step rates. One wheel step turns the wheel by
 
 from __future__ import annotations
 
-import math
-
 from onboard.epuck import EPuckSpec
 
-__all__ = ["body_velocity", "wheel_steps_s", "wrap_angle_rad"]
+__all__ = ["body_velocity", "wheel_steps_s"]
 
 
 def wheel_steps_s(spec: EPuckSpec, v_m_s: float, w_rad_s: float) -> tuple[float, float]:
@@ -30,8 +28,3 @@ def body_velocity(
     m_per_step = spec.wheel_radius_m * spec.rad_per_step
     left_m_s, right_m_s = left_steps_s * m_per_step, right_steps_s * m_per_step
     return (left_m_s + right_m_s) / 2.0, (right_m_s - left_m_s) / spec.wheel_separation_m
-
-
-def wrap_angle_rad(a_rad: float) -> float:
-    """``a_rad`` wrapped into [-π, π)."""
-    return (a_rad + math.pi) % (2 * math.pi) - math.pi

@@ -31,8 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from onboard.control.behaviour import Behaviour, Status, elapsed_reached
-from onboard.control.kinematics import wheel_steps_s, wrap_angle_rad
+from onboard.control.kinematics import wheel_steps_s
 from onboard.errors import ConfigError
+from onboard.geometry import wrap_angle_rad
 from onboard.hardware import EPuckHardware
 
 __all__ = [

@@ -26,6 +26,7 @@ import math
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 
+from onboard.geometry import yaw_from_quat
 from onboard.obstruction.actions import PushAction
 from onboard.obstruction.imagination import Imagination, ImaginedState
 from onboard.planning.domain import Transition
@@ -80,7 +81,7 @@ class ObstructionDomain:
         for (x, y, z), (qx, qy, qz, qw) in zip(
             state.positions_m, state.orientations_xyzw, strict=True
         ):
-            yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+            yaw = yaw_from_quat((qx, qy, qz, qw))
             tilt = 1.0 - 2.0 * (qx * qx + qy * qy)  # world z of the body z axis
             parts.append(
                 (

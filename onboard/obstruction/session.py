@@ -113,9 +113,7 @@ class PlanRequest:
                 "algo", f"unknown algorithm {self.algo!r}", hint=", ".join(ALGORITHMS)
             )
         if uses_experience(self.algo) and self.memory is None:
-            raise PlanRequestError(
-                "memory", "ebtts needs an experience memory to recall from"
-            )
+            raise PlanRequestError("memory", "ebtts needs an experience memory to recall from")
         if self.budget_s is None and self.iterations is None:
             raise PlanRequestError(
                 "budget_s", "no budget: give a time or an iteration budget (or both)"

@@ -1,7 +1,7 @@
 """The obstruction world: an object map, its arena, and the PyBullet scene built from it.
 
-One definition for everything that simulates an obstruction (DESIGN.md, "one
-definition of the physics scene builder"): the onboard imagination, sim_hw's emulated
+One definition for everything that simulates an obstruction (one physics scene
+builder for the robot and the emulation alike): the onboard imagination, sim_hw's emulated
 world and ``sim-hw execute`` all build their PyBullet world with :func:`build_scene`
 from an :class:`ObstructionScene`.
 
@@ -30,7 +30,7 @@ from onboard.epuck import EPUCK1, EPuckBody, EPuckSpec, build_epuck
 from onboard.errors import ConfigError
 from onboard.geometry import Pose2D, quat_from_yaw, quat_to_matrix
 from onboard.objects import ObjectSpec, build_body
-from onboard.obstruction.arena import Arena
+from onboard.obstruction.arena import DEFAULT_RESOLUTION_M, Arena
 from onboard.obstruction.footprint import footprint
 from onboard.physics import PhysicsWorld
 
@@ -129,7 +129,7 @@ class ObstructionScene:
                 start=tuple(a["start"]),
                 goal=tuple(a["goal"]),
                 walls=tuple(tuple(tuple(p) for p in w) for w in a.get("walls", [])),
-                resolution_m=float(a.get("resolution_m", 0.005)),
+                resolution_m=float(a.get("resolution_m", DEFAULT_RESOLUTION_M)),
             )
             return cls(
                 name=str(d["name"]),

@@ -1,9 +1,9 @@
 """Test doubles for the planner: a tiny explicit graph domain.
 
-The search is tested against this fake instead of a simulator (STYLE.md: inject the
-expensive parts). Unlike the 8-puzzle it has arbitrary costs (including 0), self-loops
-and string keys, so it exercises no-op actions, duplicates, transplants and hash
-randomisation.
+The search is tested against this fake instead of a simulator (the expensive parts are
+injected; docs/architecture.md, "Layers"). Unlike the 8-puzzle it has arbitrary costs
+(including 0), self-loops and string keys, so it exercises no-op actions, duplicates,
+transplants and hash randomisation.
 """
 
 from __future__ import annotations

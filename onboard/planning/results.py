@@ -1,7 +1,8 @@
 """What a search returns: frozen records of the plan and of the search itself.
 
-These are the boundary types the daemon records (DESIGN.md: "every decision recorded
-(... search statistics, plans)"); each has ``to_json()`` giving plain JSON values.
+These are the boundary types a run records among its decisions (search statistics,
+plans; docs/architecture.md, "Recordings"); each has ``to_json()`` giving plain JSON
+values.
 """
 
 from __future__ import annotations
