@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-.PHONY: install demo test lint experience
+.PHONY: install demo test test-quick lint experience
 install: $(STAMP)
 
 # The main job on its embedded default.
@@ -19,9 +19,15 @@ demo: $(STAMP)
 	$(BIN)/sim-hw dataset --set primitive --objects 4 --workers 2 --png --out out/dataset-demo
 	@echo "dataset in out/dataset-demo: manifest.json, objects/*/trajectories.png"
 
+# The whole suite on every core (pytest-xdist); CI runs this.
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto
+
+# For development: the suite without the tests marked slow (pyproject.toml's markers).
+test-quick: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -q -n auto -m "not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

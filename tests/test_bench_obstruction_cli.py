@@ -7,29 +7,19 @@ the summary and the text rows are checked on synthetic benchmark rows.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
 from onboard.bench.obstruction import format_row, format_summary, markdown_table, summarise
 
-REPO = Path(__file__).resolve().parents[1]
+
+@pytest.fixture
+def bench(cli):
+    """``onboard bench obstruction ARGV...``, in process."""
+    return lambda *argv: cli("onboard", "bench", "obstruction", *argv)
 
 
-def _bench(*argv: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "onboard", "bench", "obstruction", *argv],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-        cwd=REPO,
-    )
-
-
-def _one_line_error(r: subprocess.CompletedProcess[str], *names: str) -> str:
+def _one_line_error(r, *names: str) -> str:
     assert r.returncode == 2, (r.returncode, r.stderr)
     assert "Traceback" not in r.stderr
     assert r.stdout == ""
@@ -55,30 +45,30 @@ def _one_line_error(r: subprocess.CompletedProcess[str], *names: str) -> str:
         (["--names", "one-box,no-such-scene"], ["--names", "'no-such-scene'", "lookalike"]),
     ],
 )
-def test_bad_options_give_one_line_naming_the_input(argv, names):
-    _one_line_error(_bench(*argv, "--no-execute"), *names)
+def test_bad_options_give_one_line_naming_the_input(bench, argv, names):
+    _one_line_error(bench(*argv, "--no-execute"), *names)
 
 
-def test_the_recall_threshold_error_does_not_repeat_the_option():
-    line = _one_line_error(_bench("--min-recall-q", "1.5"), "--min-recall-q", "1.5")
+def test_the_recall_threshold_error_does_not_repeat_the_option(bench):
+    line = _one_line_error(bench("--min-recall-q", "1.5"), "--min-recall-q", "1.5")
     assert line.count("--min-recall-q") == 1
 
 
-def test_markdown_from_errors_are_plain(tmp_path):
+def test_markdown_from_errors_are_plain(bench, tmp_path):
     hint = "onboard bench obstruction --json > FILE"
     missing = tmp_path / "missing.json"
-    line = _one_line_error(_bench("--markdown-from", str(missing)), str(missing), "no such file")
+    line = _one_line_error(bench("--markdown-from", str(missing)), str(missing), "no such file")
     assert hint in line and "FileNotFoundError" not in line and "Errno" not in line
 
     broken = tmp_path / "broken.json"
     broken.write_text('{"rows": [\n  {"scenario": }\n]}')
-    line = _one_line_error(_bench("--markdown-from", str(broken)), str(broken))
+    line = _one_line_error(bench("--markdown-from", str(broken)), str(broken))
     assert "not valid JSON (line 2 column 16)" in line and hint in line
     assert "JSONDecodeError" not in line
 
     other = tmp_path / "other.json"
     other.write_text(json.dumps({"benchmark": "scenes", "results": []}))
-    line = _one_line_error(_bench("--markdown-from", str(other)), str(other))
+    line = _one_line_error(bench("--markdown-from", str(other)), str(other))
     assert "not a bench obstruction document (no 'rows')" in line and hint in line
     assert "KeyError" not in line
 

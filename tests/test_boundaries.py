@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import ast
 import json
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
@@ -100,15 +98,10 @@ _IMPORT_ALL_WITHOUT_SIM_HW = textwrap.dedent(
 )
 
 
-def test_every_onboard_module_imports_with_sim_hw_unimportable():
-    proc = subprocess.run(
-        [sys.executable, "-c", _IMPORT_ALL_WITHOUT_SIM_HW],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-        cwd=PACKAGE_DIR.parent,
-    )
+def test_every_onboard_module_imports_with_sim_hw_unimportable(python_argv, run_process):
+    # A fresh process: this one has imported sim_hw already.
+    argv = [*python_argv, "-c", _IMPORT_ALL_WITHOUT_SIM_HW]
+    proc = run_process(argv, timeout_s=120, cwd=PACKAGE_DIR.parent)
     assert proc.returncode == 0, proc.stderr
     (line,) = [x for x in proc.stdout.splitlines() if x.startswith("RESULT ")]
     result = json.loads(line.removeprefix("RESULT "))
@@ -122,3 +115,17 @@ def test_every_onboard_module_imports_with_sim_hw_unimportable():
         if p.name not in ("__init__.py", "__main__.py")
     }
     assert expected <= set(result["imported"])
+
+
+def test_no_recall_source_imports_research():
+    # onboard.recall is what the daemon runs (numpy only); onboard.research is the offline
+    # comparison with scikit-learn and matplotlib, and imports recall, never the reverse.
+    recall = [p for p in SOURCES if p.relative_to(PACKAGE_DIR).parts[0] == "recall"]
+    assert {"fit.py", "metric.py", "model.py"} <= {p.name for p in recall}
+    offenders = [
+        f"{path.relative_to(PACKAGE_DIR.parent)}:{line}: {module}"
+        for path in recall
+        for line, module in _imports_of(path)
+        if module == "onboard.research" or module.startswith("onboard.research.")
+    ]
+    assert not offenders, "\n".join(offenders)

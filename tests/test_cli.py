@@ -1,62 +1,59 @@
-"""The ``sim-hw`` and ``onboard`` command lines, run as real processes with timeouts."""
+"""The ``sim-hw`` and ``onboard`` command lines: through ``main(argv)`` in process, and
+as real processes (with timeouts) where the process is the point: the installed console
+scripts and ``python -m``."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from onboard.dataset import open_dataset
 
-BIN = Path(sys.executable).parent
+MODULES = {"onboard": "onboard", "sim-hw": "sim_hw"}
 
 
-def _cmd(program: str, module: str) -> list[str]:
-    """The installed console script, or ``python -m`` when it is not on this venv."""
-    script = BIN / program
-    return [str(script)] if script.exists() else [sys.executable, "-m", module]
+@pytest.mark.parametrize("program", sorted(MODULES))
+def test_the_installed_console_script_runs_the_command_line(program, console_script, run_process):
+    proc = run_process([console_script(program), "--help"], timeout_s=60.0)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith(f"usage: {program} ")
 
 
-SIM_HW = _cmd("sim-hw", "sim_hw")
-ONBOARD = _cmd("onboard", "onboard")
-
-
-def _run(argv: list[str], timeout_s: float = 120.0) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(argv, capture_output=True, text=True, timeout=timeout_s, check=False)
+@pytest.mark.parametrize("program", sorted(MODULES))
+def test_python_dash_m_runs_the_command_line(program, python_argv, run_process):
+    proc = run_process([*python_argv, "-m", MODULES[program], "--help"], timeout_s=60.0)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith(f"usage: {program} ")
 
 
 @pytest.mark.parametrize(
     "argv",
     [
-        [*SIM_HW, "--help"],
-        [*SIM_HW, "selftest", "--help"],
-        [*SIM_HW, "dataset", "--help"],
-        [*ONBOARD, "--help"],
-        [*ONBOARD, "bench", "--help"],
+        ["sim-hw", "--help"],
+        ["sim-hw", "selftest", "--help"],
+        ["sim-hw", "dataset", "--help"],
+        ["onboard", "--help"],
+        ["onboard", "bench", "--help"],
     ],
     ids=["sim-hw", "sim-hw selftest", "sim-hw dataset", "onboard", "onboard bench"],
 )
-def test_help_works_and_names_the_command(argv):
-    proc = _run(argv, timeout_s=60.0)
+def test_help_works_and_names_the_command(cli, argv):
+    proc = cli(*argv)
     assert proc.returncode == 0, proc.stderr
-    assert "usage:" in proc.stdout
-    prog = "onboard" if argv[: len(ONBOARD)] == ONBOARD else "sim-hw"
-    assert prog in proc.stdout
+    assert proc.stdout.startswith("usage: " + " ".join(argv[:-1]) + " ")
 
 
-def test_dataset_help_lists_the_sets():
-    out = _run([*SIM_HW, "dataset", "--help"], timeout_s=60.0).stdout
+def test_dataset_help_lists_the_sets(cli):
+    out = cli("sim-hw", "dataset", "--help").stdout
     for name in ("primitive", "complex", "combined"):
         assert name in out
 
 
 @pytest.mark.parametrize("variant", ["epuck1", "epuck2"])
-def test_selftest_json_prints_one_document_with_every_measurement_ok(variant):
-    proc = _run([*SIM_HW, "selftest", "--json", "--variant", variant])
+def test_selftest_json_prints_one_document_with_every_measurement_ok(cli, variant):
+    proc = cli("sim-hw", "selftest", "--json", "--variant", variant)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)  # exactly one JSON document, nothing else on stdout
     assert doc["ok"] is True
@@ -69,29 +66,29 @@ def test_selftest_json_prints_one_document_with_every_measurement_ok(variant):
     assert not bad
 
 
-def test_dataset_with_an_unknown_set_exits_non_zero_naming_the_set(tmp_path):
+def test_dataset_with_an_unknown_set_exits_non_zero_naming_the_set(cli, tmp_path):
     out = tmp_path / "never"
-    proc = _run([*SIM_HW, "dataset", "--set", "nope", "--out", str(out)], timeout_s=60.0)
+    proc = cli("sim-hw", "dataset", "--set", "nope", "--out", str(out))
     assert proc.returncode != 0
     assert "nope" in proc.stderr
     assert proc.stdout == ""
     assert not out.exists()
 
 
-def test_dataset_into_an_unwritable_folder_exits_2_naming_it(tmp_path):
+def test_dataset_into_an_unwritable_folder_exits_2_naming_it(cli, tmp_path):
     blocker = tmp_path / "a-file"
     blocker.write_text("")
     out = blocker / "ds"
-    proc = _run([*SIM_HW, "dataset", "--set", "primitive", "--objects", "1", "--out", str(out)])
+    proc = cli("sim-hw", "dataset", "--set", "primitive", "--objects", "1", "--out", str(out))
     assert proc.returncode == 2
     assert str(out) in proc.stderr
 
 
 @pytest.mark.slow
-def test_dataset_runs_the_full_120_run_protocol_on_one_object(tmp_path):
+def test_dataset_runs_the_full_120_run_protocol_on_one_object(cli, tmp_path):
     out = tmp_path / "one"
-    argv = [*SIM_HW, "dataset", "--set", "primitive", "--objects", "1", "--no-csv"]
-    proc = _run([*argv, "--quiet", "--json", "--out", str(out)], timeout_s=300.0)
+    argv = ["dataset", "--set", "primitive", "--objects", "1", "--no-csv"]
+    proc = cli("sim-hw", *argv, "--quiet", "--json", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
     assert (report["objects_done"], report["objects_total"], report["failures"]) == (1, 1, [])

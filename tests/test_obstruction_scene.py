@@ -370,11 +370,10 @@ def test_a_missing_memory_file_names_the_path(tmp_path):
         ExperienceMemory.load(tmp_path / "nothere.json")
 
 
-def test_bench_scenes_runs_small(capsys):
-    from onboard.cli import main
-
-    assert main(["bench", "scenes", "--memories", "12", "--queries", "2", "--json"]) == 0
-    doc = json.loads(capsys.readouterr().out)
+def test_bench_scenes_runs_small(cli):
+    r = cli("onboard", "bench", "scenes", "--memories", "12", "--queries", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
     assert set(doc["kinds"]) >= {"jitter", "extra", "removed", "lookalike_all", "unrelated"}
     assert doc["kinds"]["jitter"]["methods"]["saccade"]["top1_accuracy"] >= 0.5
     assert doc["retention"]["distinct_kept"] >= 10

@@ -1,27 +1,18 @@
 """`onboard plan` and `sim-hw execute` as a user runs them: bad input is one clear line
 with exit status 2, memories are added to and never replaced, and the shipped models are
-found from any folder."""
+found from any folder.
+
+The commands run in process (``cli``), except where a process started in another folder
+is the point."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def _run(*argv: str, cwd: Path | None = None, module: str = "onboard"):
-    return subprocess.run(
-        [sys.executable, "-m", module, *argv],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        cwd=cwd,
-    )
 
 
 def _one_line_error(r, *needles: str) -> None:
@@ -46,30 +37,36 @@ def _one_line_error(r, *needles: str) -> None:
         (["--algo", "ebtts", "--memory", "/nonexistent/m.json"], "no such experience file"),
     ],
 )
-def test_plan_rejects_bad_input_in_one_line(args, needle):
-    _one_line_error(_run("plan", "--scenario", "one-box", *args), needle)
+def test_plan_rejects_bad_input_in_one_line(cli, args, needle):
+    _one_line_error(cli("onboard", "plan", "--scenario", "one-box", *args), needle)
 
 
-def test_plan_names_the_known_scenarios_for_a_misspelt_one():
-    _one_line_error(_run("plan", "--scenario", "onebox"), "onebox", "one-box")
+def test_plan_names_the_known_scenarios_for_a_misspelt_one(cli):
+    _one_line_error(cli("onboard", "plan", "--scenario", "onebox"), "onebox", "one-box")
 
 
-def test_plan_finds_the_shipped_models_from_any_folder_and_creates_output_folders(tmp_path):
+def test_plan_finds_the_shipped_models_from_any_folder_and_creates_output_folders(
+    tmp_path, python_argv, run_process
+):
+    # A real process started in another folder: in process, paths resolved when the
+    # package was imported (in the repository) would hide the bug this looks for.
     out = tmp_path / "new" / "deeper" / "plan.json"
-    r = _run("plan", "--scenario", "one-box", "--iterations", "3", "--out", str(out), cwd=tmp_path)
+    argv = ["plan", "--scenario", "one-box", "--iterations", "3", "--out", str(out)]
+    r = run_process([*python_argv, "-m", "onboard", *argv], cwd=tmp_path, timeout_s=300)
     assert r.returncode == 0, r.stderr
     assert json.loads(out.read_text())["scenario"] == "one-box"
 
 
-def test_remember_adds_to_its_file_and_never_replaces_it_by_the_recalled_memory(tmp_path):
+def test_remember_adds_to_its_file_and_never_replaces_it_by_the_recalled_memory(cli, tmp_path):
     recalled, kept = tmp_path / "recalled.json", tmp_path / "kept.json"
-    r = _run("plan", "--scenario", "one-box", "--iterations", "15", "--remember", str(recalled))
+    once = ["--iterations", "15", "--remember", str(recalled)]
+    r = cli("onboard", "plan", "--scenario", "one-box", *once)
     assert r.returncode == 0, r.stderr
     seed = json.loads((REPO / "models" / "experience.json").read_text())
     seed["memories"] = [m for m in seed["memories"] if not m["memory_id"].startswith("ball")]
     kept.write_text(json.dumps(seed))
-    r = _run(
-        "plan", "--scenario", "ball", "--algo", "ebtts", "--iterations", "15",
+    r = cli(
+        "onboard", "plan", "--scenario", "ball", "--algo", "ebtts", "--iterations", "15",
         "--memory", str(recalled), "--remember", str(kept), "--json",
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
@@ -109,15 +106,15 @@ def _plan_file(tmp_path: Path, **change) -> Path:
         ),
     ],
 )
-def test_execute_rejects_what_is_not_a_plan_for_the_scene(tmp_path, change, needle):
+def test_execute_rejects_what_is_not_a_plan_for_the_scene(cli, tmp_path, change, needle):
     p = _plan_file(tmp_path, **change)
-    r = _run("execute", "--scenario", "one-box", "--plan", str(p), module="sim_hw")
+    r = cli("sim-hw", "execute", "--scenario", "one-box", "--plan", str(p))
     _one_line_error(r, str(p), needle)
 
 
-def test_execute_rejects_a_json_list_and_a_missing_file(tmp_path):
+def test_execute_rejects_a_json_list_and_a_missing_file(cli, tmp_path):
     p = tmp_path / "list.json"
     p.write_text("[]")
     for path in (p, tmp_path / "missing.json"):
-        r = _run("execute", "--scenario", "one-box", "--plan", str(path), module="sim_hw")
+        r = cli("sim-hw", "execute", "--scenario", "one-box", "--plan", str(path))
         _one_line_error(r, str(path))

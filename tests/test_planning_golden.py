@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -80,18 +78,13 @@ print(hashlib.sha256(json.dumps(s.export_tree(), sort_keys=True).encode()).hexdi
 """
 
 
-def test_search_does_not_depend_on_string_hash_randomisation():
+def test_search_does_not_depend_on_string_hash_randomisation(python_argv, run_process):
+    # A process each: the string hash seed is fixed when an interpreter starts.
     digests = set()
     for hash_seed in ("1", "2", "3"):
         env = {**os.environ, "PYTHONHASHSEED": hash_seed, "PYTHONPATH": str(REPO)}
-        done = subprocess.run(
-            [sys.executable, "-c", _SCRIPT],
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=60,
-            check=True,
-        )
+        done = run_process([*python_argv, "-c", _SCRIPT], env=env, timeout_s=60)
+        assert done.returncode == 0, done.stderr
         digests.add(done.stdout.strip())
     assert len(digests) == 1
 

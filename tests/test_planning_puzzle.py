@@ -101,14 +101,17 @@ def test_returned_puzzle_plans_replay_to_the_goal_within_the_move_budget(depth, 
         assert out.stats.first_solution_iteration is not None
 
 
-def test_tts_solves_a_depth_16_puzzle_that_plain_uct_does_not_within_2000_iterations():
+def test_tts_solves_a_depth_16_puzzle_in_a_fifth_of_the_iterations_plain_uct_needs():
+    # Measured: TTS first solves it at iteration 124 (105–151 over seeds 0–5), plain UCT
+    # at 1246 (1057–1575): both within 2000 iterations, TTS about ten times sooner.
     (start,) = random_puzzles(16, 1, seed=11)
     tts = search(EightPuzzle(start), Budget(iterations=2000), SearchConfig(seed=0))
     uct = search(
         EightPuzzle(start), Budget(iterations=2000), SearchConfig(seed=0, transpositions=False)
     )
     assert tts.solved and tts.stats.transpositions > 0
-    assert not uct.solved or uct.stats.first_solution_iteration > tts.stats.first_solution_iteration
+    assert uct.stats.algorithm == "uct" and uct.solved
+    assert 5 * tts.stats.first_solution_iteration <= uct.stats.first_solution_iteration
 
 
 def memory_of(*solved: tuple[tuple[int, ...], tuple[str, ...]]) -> PuzzleMemory:

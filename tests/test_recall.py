@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
@@ -13,7 +11,8 @@ import pybullet as p
 import pytest
 
 from onboard.errors import ConfigError
-from onboard.protocol import FIELDS
+from onboard.protocol import FIELDS, ProtocolConfig
+from onboard.recall.metric import pairwise_distances, recall_error
 from onboard.recall.model import RecallModelError, fit_pca, load_model
 from onboard.recall.views import (
     TIME_POINTS_S,
@@ -223,25 +222,29 @@ class Block:
     def find_spec(self, name, path=None, target=None):
         if name.split(".")[0] in ("sklearn", "scipy", "pybullet", "matplotlib", "sim_hw"):
             raise ImportError("blocked: " + name)
+        if name == "onboard.research" or name.startswith("onboard.research."):
+            raise ImportError("blocked: " + name)  # the offline comparison, never the daemon's
 sys.meta_path.insert(0, Block())
 """
 
 
-def _numpy_only(body: str) -> str:
-    """Run ``body`` in a fresh interpreter where only numpy (of the heavy packages) imports."""
-    out = subprocess.run(
-        [sys.executable, "-c", _BLOCK_ALL_BUT_NUMPY + textwrap.dedent(body)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=True,
-    )
-    return out.stdout
+@pytest.fixture
+def numpy_only(python_argv, run_process):
+    """``numpy_only(body)``: run ``body`` in a fresh interpreter where only numpy (of the
+    heavy packages) imports, and onboard.research does not; its stdout."""
+
+    def run(body: str) -> str:
+        script = _BLOCK_ALL_BUT_NUMPY + textwrap.dedent(body)
+        r = run_process([*python_argv, "-c", script], timeout_s=60)
+        assert r.returncode == 0, r.stderr
+        return r.stdout
+
+    return run
 
 
-def test_model_loads_and_recalls_in_a_fresh_process_with_numpy_only(tmp_path):
+def test_model_loads_and_recalls_in_a_fresh_process_with_numpy_only(numpy_only, tmp_path):
     _model(tmp_path)
-    out = _numpy_only(
+    out = numpy_only(
         f"""
         from onboard.recall.model import load_model
         m = load_model({str(tmp_path)!r})
@@ -251,9 +254,9 @@ def test_model_loads_and_recalls_in_a_fresh_process_with_numpy_only(tmp_path):
     assert out.strip() == "obj-03"
 
 
-def test_the_shipped_model_loads_in_a_fresh_process_through_the_numpy_only_path():
+def test_the_shipped_model_loads_in_a_fresh_process_through_the_numpy_only_path(numpy_only):
     models = Path(__file__).resolve().parents[1] / "models"
-    out = _numpy_only(
+    out = numpy_only(
         f"""
         from onboard.recall.model import load_model
         m = load_model({str(models)!r})
@@ -263,3 +266,53 @@ def test_the_shipped_model_loads_in_a_fresh_process_through_the_numpy_only_path(
     )
     d, n, ok, view = out.split()
     assert int(d) >= 2 and int(n) >= 100 and ok == "True" and view in VIEWS
+
+
+def test_every_recall_module_imports_and_fit_measures_in_a_numpy_only_process(numpy_only, tmp_path):
+    from sim_hw.dataset import generate
+
+    small = ProtocolConfig(down_faces=(0,), out_faces=(0, 2), offsets=(0.0,))
+    data = tmp_path / "primitive"
+    generate("primitive", data, n_objects=7, config=small, csv=False, mcap=False, progress=False)
+    # fit_model measures the model card's E(t) (onboard.recall.metric): without scipy,
+    # scikit-learn, matplotlib or onboard.research.
+    out = numpy_only(
+        f"""
+        import importlib, pkgutil
+        import onboard.recall
+        for info in pkgutil.iter_modules(onboard.recall.__path__, "onboard.recall."):
+            importlib.import_module(info.name)
+        from onboard.recall.fit import fit_model
+        _, card = fit_model([{str(data)!r}], {str(tmp_path / "model")!r})
+        print(card["n_objects"], card["E_normalised"] >= 1.0)
+        """
+    )
+    assert out.split() == ["7", "True"]
+
+
+# -- the recall error E(t) (§4.6) ---------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("n", "d", "offset"), [(8, 1, 0.0), (30, 5, 0.0), (40, 300, 1e3), (25, 2000, 1.0)]
+)
+def test_pairwise_distances_are_scipys_cdist_bit_for_bit(n, d, offset):
+    # E computed here must equal the comparison's earlier scipy-based numbers exactly.
+    cdist = pytest.importorskip("scipy.spatial.distance").cdist
+    rng = np.random.default_rng(n)
+    x = rng.normal(size=(n, d)) + offset * rng.normal(size=d)
+    np.testing.assert_array_equal(pairwise_distances(x), cdist(x, x))
+
+
+def test_recall_error_with_given_distances_equals_the_one_it_computes():
+    rng = np.random.default_rng(8)
+    x = rng.normal(size=(20, 30))
+    kept = np.array([0, 2, 3, 5, 6, 7, 9, 10, 12, 13, 15, 17, 18, 19])
+    emb = x[kept, :2] + 0.3 * rng.normal(size=(kept.size, 2))
+    d = pairwise_distances(x)
+    own, given = recall_error(x, emb, kept=kept), recall_error(x, emb, kept=kept, distances=d)
+    assert (own.total, own.lower_bound) == (given.total, given.lower_bound)
+    np.testing.assert_array_equal(own.per_object, given.per_object)
+    np.testing.assert_array_equal(own.neighbours, given.neighbours)
+    with pytest.raises(ValueError, match="distances"):
+        recall_error(x, emb, kept=kept, distances=d[:-1, :-1])

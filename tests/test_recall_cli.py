@@ -1,10 +1,9 @@
-"""onboard recall fit / evaluate and bench recall, end to end on a small dataset."""
+"""onboard recall fit / evaluate and bench recall, end to end on a small dataset (the
+command line in process)."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -25,21 +24,12 @@ def datasets(tmp_path_factory) -> tuple[Path, Path]:
     return prim, comp
 
 
-def _onboard(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "onboard", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-
-
-def test_fit_writes_a_model_that_loads_and_recalls_its_own_objects(datasets, tmp_path):
+@pytest.mark.slow
+def test_fit_writes_a_model_that_loads_and_recalls_its_own_objects(cli, datasets, tmp_path):
     prim, comp = datasets
     out = tmp_path / "model"
-    r = _onboard(
-        "recall", "fit", "--data", str(prim), "--data", str(comp), "--out", str(out), "--json"
-    )
+    data = ["--data", str(prim), "--data", str(comp)]
+    r = cli("onboard", "recall", "fit", *data, "--out", str(out), "--json")
     assert r.returncode == 0, r.stderr
     card = json.loads(r.stdout)
     assert card["n_objects"] == 18
@@ -53,16 +43,18 @@ def test_fit_writes_a_model_that_loads_and_recalls_its_own_objects(datasets, tmp
     assert f"d = {model.n_components}" in text
 
 
-def test_fit_on_a_folder_without_dataset_names_it(tmp_path):
-    r = _onboard("recall", "fit", "--data", str(tmp_path), "--out", str(tmp_path / "m"))
+def test_fit_on_a_folder_without_dataset_names_it(cli, tmp_path):
+    r = cli("onboard", "recall", "fit", "--data", str(tmp_path), "--out", str(tmp_path / "m"))
     assert r.returncode == 2
     assert str(tmp_path) in r.stderr and "manifest" in r.stderr
 
 
-def test_evaluate_writes_the_report_with_the_combined_set(datasets, tmp_path):
+@pytest.mark.slow
+def test_evaluate_writes_the_report_with_the_combined_set(cli, datasets, tmp_path):
     prim, comp = datasets
     out = tmp_path / "report"
-    r = _onboard(
+    r = cli(
+        "onboard",
         "recall",
         "evaluate",
         "--data",

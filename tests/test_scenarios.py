@@ -5,10 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
-import subprocess
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,7 +29,6 @@ from sim_hw.scenarios import (
 )
 
 NAMES = scenario_names()
-BIN = Path(sys.executable).parent
 
 
 def _positions(client: int, ids: tuple[int, ...]) -> np.ndarray:
@@ -265,12 +261,8 @@ def test_scene_json_round_trip(name):
     assert back == scene
 
 
-def test_sim_hw_scenarios_json_is_one_document_listing_every_scenario():
-    script = BIN / "sim-hw"
-    argv = [str(script)] if script.exists() else [sys.executable, "-m", "sim_hw"]
-    proc = subprocess.run(
-        [*argv, "scenarios", "--json"], capture_output=True, text=True, timeout=120, check=False
-    )
+def test_sim_hw_scenarios_json_is_one_document_listing_every_scenario(cli):
+    proc = cli("sim-hw", "scenarios", "--json")
     assert proc.returncode == 0, proc.stderr
     docs = json.loads(proc.stdout)
     assert [d["name"] for d in docs] == NAMES
@@ -282,13 +274,12 @@ def test_sim_hw_scenarios_json_is_one_document_listing_every_scenario():
         assert scene.to_dict() == scenario(d["name"]).to_dict()
 
 
-def test_sim_hw_scenarios_prints_a_table_and_draws_pictures(tmp_path, capsys):
-    from sim_hw.cli import main
-
-    assert main(["scenarios", "--png", str(tmp_path), "one-box", "rubble"]) == 0
-    table = capsys.readouterr().out
+def test_sim_hw_scenarios_prints_a_table_and_draws_pictures(cli, tmp_path):
+    r = cli("sim-hw", "scenarios", "--png", str(tmp_path), "one-box", "rubble")
+    assert r.returncode == 0, r.stderr
+    table = r.stdout
     assert "one-box" in table and "rubble" in table and "two-boxes" not in table
     for name in ("one-box", "rubble"):
         png = tmp_path / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert main(["scenarios", "no-such-scenario"]) == 2
+    assert cli("sim-hw", "scenarios", "no-such-scenario").returncode == 2
