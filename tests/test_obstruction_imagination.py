@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -13,11 +11,11 @@ from onboard.errors import ConfigError
 from onboard.geometry import Pose2D
 from onboard.objects import box_spec
 from onboard.obstruction.actions import PushAction
+from onboard.obstruction.arena import Arena
 from onboard.obstruction.domain import ObstructionDomain
 from onboard.obstruction.imagination import Imagination
 from onboard.obstruction.plan import load_scene, plan_actions
 from onboard.obstruction.session import PlanningSession, PlanRequest
-from onboard.obstruction.utility import Arena
 from onboard.obstruction.world import ObstructionScene, resting_pose
 from sim_hw.execute import execute_plan
 
@@ -126,32 +124,14 @@ def test_remembering_without_a_recall_model_is_refused(scene):
         session.empty_memory()
 
 
-def test_plan_cli_prints_the_plan_and_draws_it(scene, tmp_path):
+def test_plan_cli_prints_the_plan_and_draws_it(cli, scene, tmp_path):
     path = tmp_path / "scene.json"
     path.write_text(json.dumps(scene.to_dict()))
     png = tmp_path / "plan.png"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "onboard",
-            "plan",
-            "--scenario",
-            str(path),
-            "--algo",
-            "tts",
-            "--iterations",
-            "20",
-            "--budget-s",
-            "60",
-            "--json",
-            "--png",
-            str(png),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=180,
-    )
+    r = cli(
+        "onboard", "plan", "--scenario", str(path), "--algo", "tts",
+        "--iterations", "20", "--budget-s", "60", "--json", "--png", str(png),
+    )  # fmt: skip
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     assert doc["scenario"] == "test-two" and doc["initial_utility"] < 1.0
@@ -162,8 +142,11 @@ def test_plan_cli_prints_the_plan_and_draws_it(scene, tmp_path):
 
 
 def test_unknown_scenario_names_the_file_and_the_known_ones(tmp_path):
-    with pytest.raises(Exception, match="nope"):
+    (tmp_path / "one-box.json").write_text("{}")  # only its name is listed
+    with pytest.raises(ConfigError, match="no scenario 'nope'") as err:
         load_scene("nope", tmp_path)
+    assert err.value.subject == str(tmp_path / "nope.json")
+    assert err.value.hint == f"known in {tmp_path}: one-box"
 
 
 def test_execution_drives_to_the_approach_pose_and_pushes(scene):
@@ -176,14 +159,15 @@ def test_execution_drives_to_the_approach_pose_and_pushes(scene):
 
 
 def test_a_plan_that_does_not_fit_the_scene_is_rejected(scene):
-    with pytest.raises(ConfigError, match="object_index 7 does not fit the scene: it has 2 objects"):
+    message = "object_index 7 does not fit the scene: it has 2 objects"
+    with pytest.raises(ConfigError, match=message):
         plan_actions(
             scene,
             {"actions": [{"object_index": 7, "direction": 0, "offset": 0.0, "duration_s": 1.0}]},
         )
 
 
-def test_execute_cli_reports_the_outcome_of_a_plan_for_a_suite_scenario(tmp_path):
+def test_execute_cli_reports_the_outcome_of_a_plan_for_a_suite_scenario(cli, tmp_path):
     plan = tmp_path / "plan.json"
     plan.write_text(
         json.dumps(
@@ -195,22 +179,7 @@ def test_execute_cli_reports_the_outcome_of_a_plan_for_a_suite_scenario(tmp_path
             }
         )
     )
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "sim_hw",
-            "execute",
-            "--scenario",
-            "one-box",
-            "--plan",
-            str(plan),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = cli("sim-hw", "execute", "--scenario", "one-box", "--plan", str(plan), "--json")
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     assert doc["scenario"] == "one-box" and doc["predicted_utility"] == 1.5
@@ -282,30 +251,12 @@ def test_a_solved_scene_is_remembered_and_recalled_for_a_similar_one(tmp_path, s
     }
 
 
-def test_bench_obstruction_reports_every_scenario_budget_and_algorithm():
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "onboard",
-            "bench",
-            "obstruction",
-            "--names",
-            "one-box,box-offset",
-            "--budgets",
-            "1",
-            "--seeds",
-            "1",
-            "--algos",
-            "tts,ebtts",
-            "--memory-budget-s",
-            "2",
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+@pytest.mark.slow
+def test_bench_obstruction_reports_every_scenario_budget_and_algorithm(cli):
+    r = cli(
+        "onboard", "bench", "obstruction", "--names", "one-box,box-offset", "--budgets", "1",
+        "--seeds", "1", "--algos", "tts,ebtts", "--memory-budget-s", "2", "--json",
+    )  # fmt: skip
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     keys = {(row["scenario"], row["algo"]) for row in doc["rows"]}
@@ -332,6 +283,7 @@ def test_the_seed_experience_memory_loads_and_recalls_a_suite_scenario(rrvs):
     assert best is not None and q > 0.9
 
 
+@pytest.mark.slow
 def test_a_remembered_plan_transfers_to_look_alike_objects(tmp_path, session, rrvs):
     """The knowledge transfer of thesis §3.1: two-boxes solved once, its solution's
     scenes remembered; lookalike (every object replaced by one that responds alike) is
@@ -379,6 +331,9 @@ def test_a_remembered_plan_transfers_to_look_alike_objects(tmp_path, session, rr
     )  # fmt: skip
     assert again.imagined_pushes == pushes["ebtts"]  # seeded EBTTS is reproducible
     assert again.actions == plan.actions
+    # The session kept the recalls of the first EBTTS plan: the replan runs none anew.
+    assert plan.recalls_run > 0 and again.recalls_run == 0
+    assert again.recalls_cached >= plan.recalls_run
 
 
 def test_the_benchmark_table_shows_every_algorithm_and_what_ebtts_recalled():

@@ -28,6 +28,7 @@ with an iteration budget and a seed nothing read from the clock changes the plan
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -43,7 +44,11 @@ from onboard.obstruction.ebtts import (
     provider,
     remember_plan,
 )
-from onboard.obstruction.experience import DEFAULT_RECALL_Q, ExperienceMemory
+from onboard.obstruction.experience import (
+    DEFAULT_RECALL_Q,
+    ExperienceMemory,
+    ObstructionExperience,
+)
 from onboard.obstruction.imagination import Imagination, ImaginedState
 from onboard.obstruction.plan import PLAN_FORMAT_VERSION
 from onboard.obstruction.world import ObstructionScene
@@ -71,6 +76,7 @@ __all__ = [
 # expensive to imagine), and recall-guided expansion, which acts only at recalled
 # nodes, so only in EBTTS.
 OBSTRUCTION_SEARCH = SearchConfig(horizon=0, guided_expansion=True)
+_MAX_PROVIDERS = 16
 
 
 class PlanRequestError(ConfigError):
@@ -186,6 +192,8 @@ class PlanResult:
     probe_s: float  # describing the objects before the search (0 without a memory)
     recall: MemoryRecall | None  # with a memory to recall from
     remembered: tuple[str, ...] | None  # with remember_into: the memories it kept
+    recalls_run: int = 0  # EBTTS: scene recalls the search ran (the others were cached)
+    recalls_cached: int = 0  # EBTTS: recalls answered from the session's cache
     tree: dict[str, Any] | None = field(default=None, repr=False)  # with include_tree
 
     @property
@@ -221,6 +229,7 @@ class PlanResult:
         }
         if self.recall is not None:
             doc["root_recall"] = self.recall.to_dict()
+            doc["recalls"] = {"run": self.recalls_run, "cached": self.recalls_cached}
         if self.remembered is not None:
             doc["remembered"] = list(self.remembered)
         return doc
@@ -250,6 +259,11 @@ class PlanningSession:
     ) -> None:
         self.clock: Clock = clock or SystemClock()
         self.rrvs = SceneRRVs(model, protocol=probe_protocol) if model is not None else None
+        # Experience providers of recent (memory, scene) pairs: a provider caches its
+        # recalls per search state, and replanning a scene (other seeds or budgets, a
+        # replan after a push) meets the same states again. Its cache is dropped when
+        # the memory changes, so reuse never changes an answer, only its cost.
+        self._providers: OrderedDict[tuple[int, int, float], tuple[Any, ...]] = OrderedDict()
 
     def empty_memory(self) -> ExperienceMemory:
         """An empty experience memory in this session's recall model."""
@@ -283,11 +297,12 @@ class PlanningSession:
         experience = recall = None
         if rq.memory is not None and uses_experience(rq.algo):
             rrvs = self._rrvs("memory")
-            experience = provider(rq.memory, scene, rrvs, min_quality=rq.min_recall_q)
+            experience = self._provider(rq.memory, scene, rrvs, rq.min_recall_q)
             recall = self.recall(scene, rq.memory, min_recall_q=rq.min_recall_q)
         config = algorithm_config(
             rq.algo, rq.search_config, seed=rq.seed, stop_on_goal=rq.stop_on_goal
         )
+        before = (experience.recalls, experience.hits) if experience is not None else (0, 0)
         watch = Stopwatch(self.clock)
         with Imagination(scene) as im:
             domain = ObstructionDomain(im, budget_m=rq.budget_m)
@@ -307,6 +322,7 @@ class PlanningSession:
                 state = im.push(state, a).state
             final_u = im.utility(state).score
         wall_s = watch.elapsed_s
+        after = (experience.recalls, experience.hits) if experience is not None else (0, 0)
         actions = tuple(out.plan.actions)
         remembered = None
         if rq.remember_into is not None:
@@ -338,7 +354,23 @@ class PlanningSession:
             recall=recall,
             remembered=remembered,
             tree=out.tree if rq.include_tree else None,
+            recalls_run=after[0] - before[0],
+            recalls_cached=after[1] - before[1],
         )
+
+    def _provider(
+        self, memory: ExperienceMemory, scene: ObstructionScene, rrvs: SceneRRVs, q: float
+    ) -> ObstructionExperience:
+        key = (id(memory), id(scene), q)
+        if key in self._providers:
+            self._providers.move_to_end(key)
+            return self._providers[key][-1]
+        made = provider(memory, scene, rrvs, min_quality=q)
+        # The memory and scene are held with their provider so that their ids stay theirs.
+        self._providers[key] = (memory, scene, made)
+        while len(self._providers) > _MAX_PROVIDERS:
+            self._providers.popitem(last=False)
+        return made
 
     def _rrvs(self, field_name: str) -> SceneRRVs:
         if self.rrvs is None:
