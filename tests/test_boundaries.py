@@ -1,5 +1,5 @@
-"""``onboard`` never imports ``sim_hw`` (DESIGN.md, "What runs where"): on a real robot
-sim_hw is not installed."""
+"""``onboard`` never imports ``sim_hw`` (docs/architecture.md, "What runs where"): on a
+real robot sim_hw is not installed."""
 
 from __future__ import annotations
 

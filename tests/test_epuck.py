@@ -1,5 +1,5 @@
 """The e-puck model (onboard/epuck.py) and its emulated hardware (sim_hw/hardware.py)
-measured against the specification of DESIGN.md, "The e-puck".
+measured against the e-puck's specification (README, "The e-puck").
 
 The expected figures are written out here from the documentation (not read back from
 ``EPuckSpec``), so a wrong constant in the model is caught as well as a wrong simulation.
@@ -29,7 +29,7 @@ from onboard.physics import PhysicsWorld
 from sim_hw.hardware import EmulatedEPuck, _wrap_int32
 from sim_hw.selftest import run_selftest
 
-# DESIGN.md, "The e-puck": Webots table, metres → raw.
+# The Webots raw-value table of the IR sensors, metres → raw.
 SPEC_IR_TABLE = (
     (0.000, 4095.0),
     (0.005, 2133.0),

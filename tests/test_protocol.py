@@ -247,7 +247,8 @@ def test_contact_flags_are_consistent_with_the_objects_motion(light_runs):
 
 
 def test_from_3_m_the_robot_never_reaches_the_object():
-    # DESIGN.md: the thesis' "3m" taken literally; ≈ 0.41 m of driving never gets there.
+    # The thesis' "3m" taken literally (README, "The interaction protocol"): ≈ 0.41 m of driving
+    # never gets there.
     cfg = ProtocolConfig(start_gap_m=3.0, arena_half_size_m=4.0)
     result = run_protocol(LIGHT_CUBE, cfg, runs=[2, 7])
     for r in result.runs:
