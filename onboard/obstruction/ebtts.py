@@ -221,7 +221,8 @@ def remember_plan(
     along the plan (:func:`path_memories`); ``root`` only the solved scene with its root
     statistics, as the thesis. Each scene is retained when it differs enough from the
     memories held before (the retention rule, :meth:`ExperienceMemory.retains`). With
-    ``memory_id``, the k-th scene offered is named ``{memory_id}#{k}``.
+    ``memory_id``, the k-th scene offered is named ``{memory_id}#{k}`` (made unique if
+    the memory holds that id: :meth:`ExperienceMemory.unique_id`).
     """
     if mode not in REMEMBER_MODES:
         raise ValueError(f"remember mode must be one of {REMEMBER_MODES}, got {mode!r}")
@@ -239,7 +240,7 @@ def remember_plan(
     for k, ((key, stats), keep) in enumerate(zip(entries, retained, strict=True)):
         if not keep:
             continue
-        mid = memory.new_id() if memory_id is None else f"{memory_id}#{k}"
+        mid = memory.new_id() if memory_id is None else memory.unique_id(f"{memory_id}#{k}")
         memory.add(Memory(mid, key, dict(stats)))
         kept.append(mid)
     return kept

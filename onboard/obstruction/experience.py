@@ -25,7 +25,10 @@ the agent's memory" — the thesis leaves how open.
   would be kept (2 % / 0 % rejected), single look-alike swaps still 58 % rejected (the
   benchmark prints the sweep).
   Saved as JSON with a format version; a bad file is an :class:`ExperienceFileError`
-  naming it.
+  naming it (:func:`check_memory_document`, whatever the bytes). Processes that remember
+  into one file at the same time all keep their memories
+  (:meth:`ExperienceMemory.save_merged`: under the file's lock, ``{file}.lock``, the
+  file is read again and this run's memories are added to what it holds now).
 * :class:`ObstructionExperience` — the planner's
   :class:`~onboard.planning.experience.ExperienceProvider`: builds the search state's
   scene key, recalls the best memory with a recall method (loop closure or saccades),
@@ -53,11 +56,15 @@ the agent's memory" — the thesis leaves how open.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import shlex
+import time
 from collections import OrderedDict
-from collections.abc import Callable, Hashable, Iterable, Mapping
+from collections.abc import Callable, Hashable, Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -72,9 +79,11 @@ from onboard.obstruction.scene import (
     SceneMetric,
     SceneObject,
 )
+from onboard.paths import models_dir
 from onboard.planning.experience import Recall
 
 __all__ = [
+    "DEFAULT_LOCK_TIMEOUT_S",
     "DEFAULT_RECALL_Q",
     "DEFAULT_RETENTION_Q",
     "EXPERIENCE_FORMAT",
@@ -84,11 +93,14 @@ __all__ = [
     "ExperienceMemory",
     "Memory",
     "ObstructionExperience",
+    "check_memory_document",
     "move_score",
 ]
 
 DEFAULT_RETENTION_Q = 0.8  # keep a solved scene only if its best q is below this
 DEFAULT_RECALL_Q = 0.6  # recall a memory only if its q reaches this (module docstring)
+# Saves hold a memory file's lock for milliseconds; one held this long is a stuck process.
+DEFAULT_LOCK_TIMEOUT_S = 30.0
 EXPERIENCE_FORMAT = "onboard.experience"
 EXPERIENCE_FORMAT_VERSION = 1
 
@@ -162,6 +174,9 @@ class ExperienceMemory:
         self._memories: list[Memory] = []
         self._by_id: dict[str, Memory] = {}
         self._index: SceneIndex | None = None
+        # The ids the memory's file held when it was read or last written: the others
+        # are what this memory gained, which save_merged adds to the file.
+        self._saved_ids: set[str] = set()
         self.version = 0  # bumped on every change (providers drop their caches)
         for m in memories:
             self.add(m)
@@ -238,6 +253,16 @@ class ExperienceMemory:
             k += 1
         return f"m{k:05d}"
 
+    def unique_id(self, base: str) -> str:
+        """``base`` if no held memory has it, else ``{base}~2``, ``{base}~3``, … (runs of
+        one scenario name their memories alike, ``{scenario}#{k}``)."""
+        if base not in self._by_id:
+            return base
+        k = 2
+        while f"{base}~{k}" in self._by_id:
+            k += 1
+        return f"{base}~{k}"
+
     # -- persistence ------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -247,63 +272,435 @@ class ExperienceMemory:
             "memories": [m.to_dict() for m in self._memories],
         }
 
-    def save(self, path: str | Path) -> Path:
-        """Write the memory as JSON (atomically: a temporary file, then a rename)."""
+    def save(self, path: str | Path, *, lock_timeout_s: float = DEFAULT_LOCK_TIMEOUT_S) -> Path:
+        """Write the memory as JSON, replacing what the file holds (atomically, under its
+        lock: :meth:`save_merged` adds to a file instead)."""
         p = Path(path)
+        with _file_lock(p, lock_timeout_s):
+            self._write(p)
+        self._saved_ids = set(self._by_id)
+        return p
+
+    def save_merged(
+        self,
+        path: str | Path,
+        *,
+        threshold: float = DEFAULT_RETENTION_Q,
+        lock_timeout_s: float = DEFAULT_LOCK_TIMEOUT_S,
+    ) -> tuple[str, ...]:
+        """Add the memories this one gained (since it was loaded or last saved) to the
+        file as it is *now*; the ids they are saved under.
+
+        Under the file's lock, the file is read again, so that what other processes added
+        since is kept. A gained memory is judged by the retention rule against the
+        memories those others added (the rest were there when it was retained) and is
+        saved only if it is still different enough; an id the file already holds is made
+        unique (:meth:`unique_id`). Afterwards this memory holds what the file holds. An
+        unreadable file, or one of other RRV dimensions, is an :class:`ExperienceFileError`
+        and the file is left as it was.
+        """
+        p = Path(path)
+        gained = [m for m in self._memories if m.memory_id not in self._saved_ids]
+        with _file_lock(p, lock_timeout_s):
+            if p.exists():
+                on_file = ExperienceMemory.load(p)
+            else:  # gone since it was read: what this memory read from it goes back too
+                on_file = ExperienceMemory(
+                    self.metric, (m for m in self._memories if m.memory_id in self._saved_ids)
+                )
+            if gained and len(on_file) and gained[0].key.dimensions != on_file.dimensions:
+                raise ExperienceFileError(
+                    f"now holds memories of {on_file.dimensions}-d RRVs, this run's are "
+                    f"{gained[0].key.dimensions}-d",
+                    subject=str(p),
+                    hint="remember into another file (--remember NEWFILE)",
+                )
+            others = ExperienceMemory(
+                on_file.metric, (m for m in on_file if m.memory_id not in self._saved_ids)
+            )
+            kept = [m for m in gained if others.retains(m.key, threshold=threshold)]
+            saved = []
+            for m in kept:
+                mid = on_file.unique_id(m.memory_id)
+                on_file.add(m if mid == m.memory_id else Memory(mid, m.key, m.action_stats))
+                saved.append(mid)
+            if saved or not p.exists():
+                on_file._write(p)
+        self._hold(on_file)
+        return tuple(saved)
+
+    @property
+    def dimensions(self) -> int | None:
+        """The RRV dimension of the held memories (None with none)."""
+        return self._memories[0].key.dimensions if self._memories else None
+
+    def _hold(self, other: ExperienceMemory) -> None:
+        """Hold exactly ``other``'s memories, as saved (its file's content)."""
+        self._memories = list(other._memories)
+        self._by_id = dict(other._by_id)
+        self._index = None
+        self.version += 1
+        self._saved_ids = set(self._by_id)
+
+    def _write(self, p: Path) -> None:
+        # Under the file's lock: the temporary name is this file's alone.
         tmp = p.with_name(p.name + ".tmp")
         try:
             tmp.write_text(json.dumps(self.to_dict(), indent=None) + "\n")
             os.replace(tmp, p)
         except OSError as exc:
+            tmp.unlink(missing_ok=True)
             raise OutputError(
-                f"cannot write the experience memory ({exc})", subject=str(p)
+                f"cannot write the experience memory ({exc.strerror or exc})", subject=str(p)
             ) from None
-        return p
 
     @classmethod
-    def load(cls, path: str | Path, *, metric: SceneMetric | None = None) -> ExperienceMemory:
-        """Read a saved memory; ``metric`` overrides the stored one. Any problem is an
-        :class:`ExperienceFileError` naming the file."""
+    def load(
+        cls,
+        path: str | Path,
+        *,
+        metric: SceneMetric | None = None,
+        dimensions: int | None = None,
+    ) -> ExperienceMemory:
+        """Read a saved memory; ``metric`` overrides the stored one, ``dimensions`` is the
+        RRV dimension its memories must have (the recall model's). Whatever the file
+        holds, the answer is a memory or an :class:`ExperienceFileError` naming the file
+        (:func:`check_memory_document`)."""
         p = Path(path)
-        hint = (
-            "restore the file, or start a new memory in its place with "
-            "`onboard plan --scenario NAME --remember FILE`"
-        )
+        doc = _read_json(p)
         try:
-            doc = json.loads(p.read_text())
-        except FileNotFoundError:
+            check_memory_document(doc)
+        except _NotAMemory as exc:
             raise ExperienceFileError(
-                "no such experience file",
+                f"not an experience memory: {exc}",
                 subject=str(p),
-                hint="make one with `onboard plan --scenario NAME --remember FILE`, or "
-                "use the seed memory models/experience.json",
+                hint="give an experience memory (a file --remember wrote), or remember "
+                "into a new file (--remember NEWFILE)",
             ) from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        except _OtherVersion as exc:
             raise ExperienceFileError(
-                f"not readable JSON ({exc})", subject=str(p), hint=hint
+                str(exc),
+                subject=str(p),
+                hint=f"read it with the onboard that wrote it, or {_corrupt_hint(p)}",
             ) from None
-        if not isinstance(doc, dict) or doc.get("format") != EXPERIENCE_FORMAT:
+        except ValueError as exc:
             raise ExperienceFileError(
-                f"not an experience memory (no format {EXPERIENCE_FORMAT!r})",
-                subject=str(p),
-                hint=hint,
-            )
-        if doc.get("version") != EXPERIENCE_FORMAT_VERSION:
-            raise ExperienceFileError(
-                f"format version {doc.get('version')!r}, this onboard reads "
-                f"{EXPERIENCE_FORMAT_VERSION}",
-                subject=str(p),
-                hint="rebuild the memory with this version",
-            )
+                f"corrupt memory: {exc}", subject=str(p), hint=_corrupt_hint(p)
+            ) from None
         try:
             stored = SceneMetric.from_dict(doc["metric"])
-            mems = [Memory.from_dict(d) for d in doc["memories"]]
-            return cls(metric or stored, mems)
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            what = f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
+            memory = cls(metric or stored, [Memory.from_dict(d) for d in doc["memories"]])
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            # check_memory_document accepts only what builds; this is its safety net.
             raise ExperienceFileError(
-                f"corrupt memory: {what}", subject=str(p), hint=hint
+                f"corrupt memory: {exc}", subject=str(p), hint=_corrupt_hint(p)
             ) from None
+        if dimensions is not None and memory.dimensions not in (None, dimensions):
+            raise ExperienceFileError(
+                f"its memories have {memory.dimensions}-d RRVs, the recall model's are "
+                f"{dimensions}-d",
+                subject=str(p),
+                hint="use a memory made with this recall model (or give its --models), or "
+                "start a new memory with --remember NEWFILE",
+            )
+        memory._saved_ids = set(memory._by_id)
+        return memory
+
+
+# -------------------------------------------------------------------- the file's lock
+
+
+@contextmanager
+def _file_lock(path: Path, timeout_s: float) -> Iterator[None]:
+    """Hold the exclusive lock of the memory file ``path``: ``flock`` on ``{path}.lock``.
+
+    The lock file is removed by its holder, while it holds it, so that none is left
+    beside the memory. A process that waited on a removed file finds on waking that
+    the name is not its file any more and locks anew; otherwise it and one that
+    created a new file of that name would both hold "the" lock. A lock dies with its
+    process, so a lock file left by a killed one never blocks; one held longer than
+    ``timeout_s`` is an error.
+    """
+    lock = path.with_name(path.name + ".lock")
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as exc:
+            raise OutputError(
+                f"cannot create the lock file {lock} ({exc.strerror or exc})", subject=str(path)
+            ) from None
+        try:
+            _flock_until(fd, deadline, path, lock, timeout_s)
+            held = os.fstat(fd)
+            try:
+                now = os.stat(lock)
+            except FileNotFoundError:
+                now = None
+            if now is not None and (now.st_dev, now.st_ino) == (held.st_dev, held.st_ino):
+                try:
+                    yield
+                finally:
+                    with contextlib.suppress(OSError):
+                        os.unlink(lock)
+                return
+        finally:
+            os.close(fd)  # releases the lock
+
+
+def _flock_until(fd: int, deadline: float, path: Path, lock: Path, timeout_s: float) -> None:
+    import fcntl  # POSIX, as the robots and the benches are; imported here, where it is used
+
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            if time.monotonic() >= deadline:
+                raise ExperienceFileError(
+                    f"another process has held its lock ({lock.name}) for {timeout_s:g} s",
+                    subject=str(path),
+                    hint="another onboard is writing this memory: run again when it is done",
+                ) from None
+            time.sleep(0.02)
+
+
+# ---------------------------------------------------------------- reading and checking
+
+
+class _NotAMemory(ValueError):
+    """The document is JSON of another kind."""
+
+
+class _OtherVersion(ValueError):
+    """An experience memory of a format version this onboard does not read."""
+
+
+class _HugeInteger:
+    """A JSON integer too long to be a number of a memory (kept for its error message)."""
+
+    def __init__(self, digits: int) -> None:
+        self.digits = digits
+
+
+_MAX_INT_DIGITS = 100  # no count or index of a memory is longer; beyond: an error
+
+
+def _parse_int(text: str) -> int | _HugeInteger:
+    return _HugeInteger(len(text)) if len(text) > _MAX_INT_DIGITS else int(text)
+
+
+def _read_json(p: Path) -> Any:
+    """The JSON document of the memory file ``p``, or an ExperienceFileError naming it."""
+    try:
+        # Only a regular file: a device or a pipe given as a memory could block forever.
+        if p.exists() and not p.is_dir() and not p.is_file():
+            raise ExperienceFileError("not a regular file", subject=str(p))
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        seed = models_dir() / "experience.json"
+        raise ExperienceFileError(
+            "no such experience file",
+            subject=str(p),
+            hint=f"make one with `onboard plan --scenario NAME --remember {_quoted(p)}`"
+            + (f", or use the seed memory {seed}" if seed.is_file() else ""),
+        ) from None
+    except IsADirectoryError:
+        raise ExperienceFileError(
+            "is a folder, not an experience memory file", subject=str(p)
+        ) from None
+    except OSError as exc:
+        raise ExperienceFileError(
+            f"cannot read it ({exc.strerror or exc})", subject=str(p)
+        ) from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ExperienceFileError(
+            f"not UTF-8 text (byte {raw[exc.start]:#04x} at offset {exc.start})",
+            subject=str(p),
+            hint=_corrupt_hint(p),
+        ) from None
+    try:
+        return json.loads(text, parse_int=_parse_int)
+    except RecursionError:
+        what = "nested too deeply"
+    except ValueError as exc:  # JSONDecodeError and the like
+        what = _clip(str(exc), 120)
+    raise ExperienceFileError(f"not JSON ({what})", subject=str(p), hint=_corrupt_hint(p))
+
+
+def _corrupt_hint(p: Path) -> str:
+    # The hint must work as given: remembering into the same path would read the same
+    # bad file again, so it says where to move it first.
+    aside = p.with_name(p.name + ".bad")
+    return (
+        f"keep it aside (`mv {_quoted(p)} {_quoted(aside)}`) and start a new memory there "
+        "with --remember, or remember into another file (--remember NEWFILE)"
+    )
+
+
+def _quoted(p: Path) -> str:
+    return shlex.quote(str(p))
+
+
+def _clip(text: str, n: int) -> str:
+    return text if len(text) <= n else text[: n - 1] + "…"
+
+
+def _describe(v: Any) -> str:
+    """A JSON value as an error message names it (short, one line)."""
+    if isinstance(v, _HugeInteger):
+        return f"an integer of {v.digits} digits"
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return _clip(repr(v), 40)
+    if isinstance(v, str):
+        return "the string " + _clip(repr(v), 40)
+    if isinstance(v, list):
+        return f"a list of {len(v)}"
+    if isinstance(v, dict):
+        return "an object"
+    return type(v).__name__
+
+
+def _number(v: Any, where: str) -> float:
+    if isinstance(v, _HugeInteger):
+        raise ValueError(f"{where} is {_describe(v)}, not a number of a memory")
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ValueError(f"{where} must be a number, got {_describe(v)}")
+    try:
+        x = float(v)
+    except OverflowError:
+        raise ValueError(f"{where} must be a finite number, got {_describe(v)}") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{where} must be a finite number, got {_describe(v)}")
+    return x
+
+
+def _count(v: Any, where: str, minimum: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+        raise ValueError(f"{where} must be an integer >= {minimum}, got {_describe(v)}")
+    return v
+
+
+def _object(v: Any, where: str, keys: tuple[str, ...]) -> dict[str, Any]:
+    if not isinstance(v, dict):
+        raise ValueError(f"{where} must be an object with {', '.join(keys)}; got {_describe(v)}")
+    missing = [k for k in keys if k not in v]
+    if missing:
+        raise ValueError(f"{where} has no {missing[0]!r}")
+    extra = [k for k in v if k not in keys]
+    if extra:
+        raise ValueError(f"{where} has an unknown key {_clip(repr(extra[0]), 40)}")
+    return v
+
+
+def _list(v: Any, where: str, what: str) -> list[Any]:
+    if not isinstance(v, list):
+        raise ValueError(f"{where} must be a list of {what}, got {_describe(v)}")
+    return v
+
+
+_TOP_KEYS = ("format", "version", "metric", "memories")
+_METRIC_KEYS = ("rrv_scale", "position_sigma_m", "match_min", "anchors_per_object")
+_MEMORY_KEYS = ("memory_id", "objects", "actions")
+_OBJECT_KEYS = ("object_id", "rrv", "xy_m")
+
+
+def _kind_of(doc: Any) -> str:
+    """What a JSON document that is not a memory seems to be."""
+    if not isinstance(doc, dict):
+        return f"the document is {_describe(doc)}"
+    if "scenario" in doc and "actions" in doc:
+        return "it looks like a plan (give it to `sim-hw execute --plan`)"
+    if "objects" in doc and ("scene" in doc or "name" in doc):
+        return "it looks like a scene (give it to --scenario)"
+    if "n_components" in doc:
+        return "it looks like a recall model's manifest (its folder goes to --models)"
+    return f"no format {EXPERIENCE_FORMAT!r}"
+
+
+def check_memory_document(doc: Any) -> None:
+    """ValueError saying where and how the JSON ``doc`` is not an experience memory, as
+    :meth:`ExperienceMemory.to_dict` writes it: every key present and no other, finite
+    numbers, ids unique, one RRV dimension, action names that name the memory's objects
+    (a :class:`_NotAMemory` for a document of another kind, an :class:`_OtherVersion`
+    for another format version)."""
+    if not isinstance(doc, dict) or doc.get("format") != EXPERIENCE_FORMAT:
+        raise _NotAMemory(_kind_of(doc))
+    if doc.get("version") != EXPERIENCE_FORMAT_VERSION:
+        raise _OtherVersion(
+            f"format version {_describe(doc.get('version'))}, this onboard reads "
+            f"{EXPERIENCE_FORMAT_VERSION}"
+        )
+    _object(doc, "the document", _TOP_KEYS)
+    metric = _object(doc["metric"], "metric", _METRIC_KEYS)
+    for name in ("rrv_scale", "position_sigma_m"):
+        if _number(metric[name], f"metric.{name}") <= 0:
+            raise ValueError(f"metric.{name} must be > 0, got {_describe(metric[name])}")
+    if not 0.0 <= _number(metric["match_min"], "metric.match_min") < 1.0:
+        raise ValueError(f"metric.match_min must be in [0, 1), got {metric['match_min']!r}")
+    _count(metric["anchors_per_object"], "metric.anchors_per_object", 1)
+    dims: int | None = None
+    first_rrv = ""  # where the first RRV is, which sets the dimension
+    seen: set[str] = set()
+    for i, mem in enumerate(_list(doc["memories"], "memories", "memories")):
+        where = f"memories[{i}]"
+        _object(mem, where, _MEMORY_KEYS)
+        mid = mem["memory_id"]
+        if not isinstance(mid, str) or not mid:
+            raise ValueError(f"{where}.memory_id must be a non-empty string, got {_describe(mid)}")
+        if mid in seen:
+            raise ValueError(f"{where}.memory_id {_clip(repr(mid), 40)} is used twice")
+        seen.add(mid)
+        objects = _list(mem["objects"], f"{where}.objects", "objects")
+        if not objects:
+            raise ValueError(f"{where}.objects is empty")
+        for j, obj in enumerate(objects):
+            at = f"{where}.objects[{j}]"
+            _object(obj, at, _OBJECT_KEYS)
+            if not isinstance(obj["object_id"], str):
+                raise ValueError(
+                    f"{at}.object_id must be a string, got {_describe(obj['object_id'])}"
+                )
+            rrv = _list(obj["rrv"], f"{at}.rrv", "numbers")
+            for k, x in enumerate(rrv):
+                _number(x, f"{at}.rrv[{k}]")
+            if dims is None:
+                if not rrv:
+                    raise ValueError(f"{at}.rrv is empty")
+                dims, first_rrv = len(rrv), f"{at}.rrv"
+            elif len(rrv) != dims:
+                raise ValueError(f"{at}.rrv has {len(rrv)} numbers, {first_rrv} {dims}")
+            xy = _list(obj["xy_m"], f"{at}.xy_m", "two numbers")
+            if len(xy) != 2:
+                raise ValueError(f"{at}.xy_m must be two numbers (x, y), got {_describe(xy)}")
+            for k, x in enumerate(xy):
+                _number(x, f"{at}.xy_m[{k}]")
+        actions = mem["actions"]
+        if not isinstance(actions, dict):
+            raise ValueError(
+                f"{where}.actions must be an object of action name: [visits, mean reward], "
+                f"got {_describe(actions)}"
+            )
+        for name, stat in actions.items():
+            at = f"{where}.actions[{_clip(repr(name), 40)}]"
+            try:
+                index, *_ = parse_action_name(name)
+            except ValueError:
+                raise ValueError(
+                    f"{at}: not a push-action name (o{{i}}:d{{k}}:x{{offset}}:t{{s}})"
+                ) from None
+            if index >= len(objects):
+                raise ValueError(f"{at} pushes object {index} of a {len(objects)}-object scene")
+            if not isinstance(stat, list) or len(stat) != 2:
+                raise ValueError(f"{at} must be [visits, mean reward], got {_describe(stat)}")
+            _count(stat[0], f"{at} visits", 0)
+            _number(stat[1], f"{at} mean reward")
 
 
 def translate_actions(
