@@ -23,7 +23,7 @@ import sys
 import time
 from typing import Any
 
-from onboard.bench import add_parser
+from onboard.bench import add_parser, check_count, check_seed
 
 __all__ = ["register", "run"]
 
@@ -101,13 +101,24 @@ def run(args: argparse.Namespace) -> int:
     from onboard.objects import catalogue
     from onboard.protocol import ProtocolConfig
 
-    if args.repeat < 1:
-        raise ConfigError(f"--repeat {args.repeat}", subject="repeat", hint="use 1 or more")
     config = ProtocolConfig()
-    runs = None if args.runs is None else list(range(min(args.runs, config.n_runs)))
+    check_count(args.objects, "--objects", hint="objects taken from each --set, 1 or more")
+    if args.runs is not None:
+        check_count(
+            args.runs,
+            "--runs",
+            maximum=config.n_runs,
+            hint=f"the protocol has {config.n_runs} runs per object; leave --runs out for all",
+        )
+    check_count(args.repeat, "--repeat", hint="repetitions of each measurement, 1 or more")
+    check_seed(args.seed)
+    runs = None if args.runs is None else list(range(args.runs))
     specs = []
-    for set_name in args.set:
-        specs.extend(catalogue(set_name, args.objects, args.seed))
+    for set_name in dict.fromkeys(args.set):  # a set named twice is benchmarked once
+        try:
+            specs.extend(catalogue(set_name, args.objects, args.seed))
+        except ConfigError as exc:  # e.g. more objects than the set has
+            raise ConfigError(exc.what, subject="--objects", hint=exc.hint) from None
     bar = tqdm(total=2 * args.repeat * len(specs), desc="imagination", file=sys.stderr)
     rows = [_bench_object(s, config, runs, args.repeat, bar) for s in specs]
     bar.close()
@@ -117,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
         ),
         "median_protocol_wall_s_per_object": statistics.median(r["protocol_wall_s"] for r in rows),
         "max_protocol_wall_s_per_object": max(r["protocol_wall_s"] for r in rows),
-        "full_protocol": runs is None,
+        "full_protocol": runs is None or len(runs) == config.n_runs,
     }
     doc = {
         "benchmark": "imagination",
@@ -158,15 +169,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=["primitive", "complex"],
         help="object set(s) to take objects from (default: primitive and complex)",
     )
-    p.add_argument("--objects", type=int, default=2, help="objects per set (default 2)")
+    p.add_argument("--objects", type=int, default=2, help="objects per set (default %(default)s)")
     p.add_argument(
         "--runs",
         type=int,
         default=None,
-        help="only the first N runs of each object (default: all 120)",
+        metavar="N",
+        help="only the first N runs of each object (default: every run of the protocol)",
     )
-    p.add_argument("--repeat", type=int, default=3, help="repetitions, medians reported")
-    p.add_argument("--seed", type=int, default=0, help="catalogue seed")
+    p.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="repetitions, medians reported (default %(default)s)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="catalogue seed (default %(default)s)")
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")
     p.set_defaults(func=_with_default_sets)
 

@@ -28,10 +28,15 @@ import sys
 import time
 from typing import Any
 
+from onboard.bench import check_count, check_seconds
 from onboard.errors import ConfigError
 from onboard.planning.algorithms import ALGORITHMS
+from onboard.planning.puzzle import MAX_DEPTH
 
 DEFAULT_DEPTHS = (8, 12, 16, 20)
+DEFAULT_BUDGET_S = 1.0  # per search, when neither --budget-s nor --iterations is given
+MAX_MOVES = 1000  # --moves, --horizon: far past the 31 moves that any 8-puzzle needs
+ONE_SECOND_TARGET_S = 1.0  # "TTS solves every instance of depth <= 20 within 1 s"
 MEMORY_ITERATIONS = 20_000  # per memory puzzle; TTS solves depth <= 20 well within it
 
 
@@ -48,59 +53,68 @@ def _depth_list(text: str) -> list[int]:
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser(
+    from onboard.bench import add_parser
+    from onboard.planning.search import SearchConfig
+
+    p = add_parser(
+        subparsers,
         "puzzle",
+        __doc__,
         help="UCT vs TTS vs EBTTS on random solvable 8-puzzles (json)",
-        description=(
-            "Random solvable 8-puzzles at several optimal depths; per algorithm the success "
-            "rate at equal budgets, iterations and wall time to the first solution (medians) "
-            "and plan length against the optimal. Progress on stderr; with --json one JSON "
-            "document on stdout."
-        ),
+        epilog="example: onboard bench puzzle --depth 8,12 --instances 5 --iterations 2000",
     )
     p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
-    p.add_argument("--instances", type=int, default=10, help="puzzles per depth (default 10)")
-    p.add_argument("--seed", type=int, default=0, help="seed of instances and searches")
+    p.add_argument(
+        "--instances", type=int, default=10, help="puzzles per depth (default %(default)s)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of instances and searches (default %(default)s)"
+    )
     p.add_argument(
         "--depth",
         type=_depth_list,
         action="append",
         metavar="D[,D...]",
-        help="optimal depth(s), repeatable or comma-separated (default 8,12,16,20)",
+        help="optimal depth(s), repeatable or comma-separated "
+        f"(default {','.join(map(str, DEFAULT_DEPTHS))})",
     )
     p.add_argument(
         "--budget-s",
         type=float,
         default=None,
-        help="wall-clock budget per search in seconds (default 1; none if only --iterations)",
+        help=f"wall-clock budget per search in seconds (default {DEFAULT_BUDGET_S:g}; "
+        "none if only --iterations)",
     )
     p.add_argument("--iterations", type=int, default=None, help="iteration budget per search")
     p.add_argument(
         "--algorithms",
         default=",".join(ALGORITHMS),
-        help="comma-separated subset of uct,tts,ebtts (default all)",
+        help=f"comma-separated subset of {','.join(ALGORITHMS)} (default all)",
     )
     p.add_argument(
         "--memory-puzzles",
         type=int,
         default=100,
-        help="other puzzles solved by TTS beforehand to form EBTTS's memory (default 100)",
+        help="other puzzles solved by TTS beforehand to form EBTTS's memory (default %(default)s)",
     )
     p.add_argument(
-        "--moves", type=int, default=31, help="move budget (the resource) per puzzle (default 31)"
+        "--moves",
+        type=int,
+        default=MAX_DEPTH,  # enough moves for any 8-puzzle
+        help="move budget (the resource) per puzzle (default %(default)s)",
     )
     p.add_argument(
         "--rollout",
         choices=("greedy", "random"),
         default="greedy",
-        help="rollout policy of every algorithm: greedy (default, epsilon-greedy on utility) "
-        "or random (uniform, as in the thesis)",
+        help="rollout policy of every algorithm: greedy (epsilon-greedy on utility) or "
+        "random (uniform, as in the thesis); default %(default)s",
     )
     p.add_argument(
         "--horizon",
         type=int,
         default=None,
-        help="rollout steps after the new node (default: SearchConfig's, 10)",
+        help=f"rollout steps after the new node (default {SearchConfig().horizon}, SearchConfig's)",
     )
     p.add_argument(
         "--stop-on-goal",
@@ -111,52 +125,94 @@ def register(subparsers: Any) -> None:
 
 
 def _validate(args: argparse.Namespace) -> tuple[list[int], list[str], float | None]:
-    from onboard.planning.puzzle import MAX_DEPTH, distance_table
+    """The depths, algorithms and wall-clock budget asked for; a ConfigError naming the
+    option for any value that would crash or make a meaningless run."""
+    from onboard.planning.puzzle import distance_table
 
     depths = [d for group in (args.depth or [list(DEFAULT_DEPTHS)]) for d in group]
     if not depths:
         raise ConfigError("no depth given", subject="--depth", hint="e.g. --depth 8,12,16")
     for d in depths:
-        if not 0 <= d <= MAX_DEPTH:
+        if not 1 <= d <= MAX_DEPTH:
             raise ConfigError(
-                f"optimal depth {d} is impossible",
+                f"optimal depth {d} is impossible" if d else "depth 0 is the solved puzzle",
                 subject="--depth",
-                hint=f"8-puzzles have optimal depths 0..{MAX_DEPTH}",
+                hint=f"8-puzzles to solve have optimal depths 1..{MAX_DEPTH}",
             )
     depths = list(dict.fromkeys(depths))  # keep order, drop repeats
-    if args.instances < 1:
-        raise ConfigError(f"{args.instances} instances", subject="--instances", hint="use >= 1")
-    if args.iterations is not None and args.iterations < 1:
-        raise ConfigError(f"{args.iterations} iterations", subject="--iterations", hint="use >= 1")
+    check_count(args.instances, "--instances", hint="puzzles per depth, 1 or more")
+    if args.iterations is not None:
+        check_count(args.iterations, "--iterations", hint="iterations per search, 1 or more")
     budget_s = args.budget_s
     if budget_s is None and args.iterations is None:
-        budget_s = 1.0
-    if budget_s is not None and not (math.isfinite(budget_s) and budget_s > 0):
-        raise ConfigError(f"budget {budget_s} s", subject="--budget-s", hint="use a positive time")
-    if args.memory_puzzles < 0:
-        raise ConfigError(f"{args.memory_puzzles}", subject="--memory-puzzles", hint="use >= 0")
-    if args.horizon is not None and not 0 <= args.horizon <= 1000:
-        raise ConfigError(f"{args.horizon} steps", subject="--horizon", hint="use 0..1000")
-    if not 0 <= args.moves <= 1000:
-        raise ConfigError(f"{args.moves} moves", subject="--moves", hint="use 0..1000")
-    algorithms = [a.strip() for a in args.algorithms.split(",") if a.strip()]
+        budget_s = DEFAULT_BUDGET_S
+    if budget_s is not None:
+        check_seconds(budget_s, "--budget-s", hint="wall-clock seconds per search, e.g. 1")
+    check_count(
+        args.memory_puzzles, "--memory-puzzles", minimum=0, hint="0 gives EBTTS an empty memory"
+    )
+    if args.horizon is not None:
+        check_count(
+            args.horizon,
+            "--horizon",
+            minimum=0,
+            maximum=MAX_MOVES,
+            hint="rollout steps after the new node (0: score the node itself)",
+        )
+    check_count(
+        args.moves,
+        "--moves",
+        minimum=max(depths),
+        maximum=MAX_MOVES,
+        hint=f"a puzzle of optimal depth {max(depths)} needs at least {max(depths)} moves",
+    )
+    algorithms = list(dict.fromkeys(a.strip() for a in args.algorithms.split(",") if a.strip()))
     for a in algorithms:
         if a not in ALGORITHMS:
             raise ConfigError(
-                f"unknown algorithm {a!r}", subject="--algorithms", hint="uct,tts,ebtts"
+                f"unknown algorithm {a!r}", subject="--algorithms", hint=",".join(ALGORITHMS)
             )
     if not algorithms:
-        raise ConfigError("no algorithm given", subject="--algorithms", hint="uct,tts,ebtts")
+        raise ConfigError("no algorithm given", subject="--algorithms", hint=",".join(ALGORITHMS))
     table = distance_table()
+    available = {d: sum(1 for v in table.values() if v == d) for d in depths}
     for d in depths:
-        available = sum(1 for v in table.values() if v == d)
-        if args.instances > available:
+        if args.instances > available[d]:
             raise ConfigError(
-                f"only {available} puzzles have optimal depth {d}",
+                f"only {available[d]} puzzles have optimal depth {d}",
                 subject="--instances",
-                hint=f"use --instances {available} or fewer with this depth",
+                hint=f"use --instances {available[d]} or fewer with this depth",
+            )
+    if "ebtts" in algorithms:
+        # The memory's puzzles are split over the depths (the first ones get the
+        # remainder) and are never benchmark instances.
+        left = [available[d] - args.instances for d in depths]
+        most = _most_memory_puzzles(left)
+        if args.memory_puzzles > most:
+            raise ConfigError(
+                f"{args.memory_puzzles} puzzles do not fit beside the benchmark instances "
+                f"at depths {','.join(map(str, depths))}",
+                subject="--memory-puzzles",
+                hint=f"use --memory-puzzles {most} or fewer with these depths and --instances",
             )
     return depths, algorithms, budget_s
+
+
+def _memory_split(total: int, n_depths: int) -> list[int]:
+    """Memory puzzles per depth: an even split, the first depths getting the remainder."""
+    per_depth = [total // n_depths] * n_depths
+    for i in range(total % n_depths):
+        per_depth[i] += 1
+    return per_depth
+
+
+def _most_memory_puzzles(left: list[int]) -> int:
+    """The largest total whose split (:func:`_memory_split`) fits ``left`` per depth."""
+    even = min(left)
+    extra = 0
+    while extra < len(left) and left[extra] > even:
+        extra += 1
+    return even * len(left) + extra
 
 
 def _median(values: list[float]) -> float | None:
@@ -173,9 +229,7 @@ def _build_memory(args, depths, instances, bar) -> tuple[Any, dict[str, Any]]:
     memory = PuzzleMemory()
     banned = {s for batch in instances.values() for s in batch}
     t0 = time.perf_counter()
-    per_depth = [args.memory_puzzles // len(depths)] * len(depths)
-    for i in range(args.memory_puzzles % len(depths)):
-        per_depth[i] += 1
+    per_depth = _memory_split(args.memory_puzzles, len(depths))
     solved = unsolved = dropped = 0
     for k, (depth, count) in enumerate(zip(depths, per_depth, strict=True)):
         if count == 0:
@@ -277,22 +331,38 @@ def _ratio(summary, better: str, worse: str) -> dict[str, Any] | None:
     }
 
 
-def _targets(summary, depths, algorithms, budget_s) -> list[dict[str, Any]]:
-    """The targets of the planning brief, judged on all instances pooled; depths shown."""
+def _one_second_verdict(
+    tts_runs: list[dict[str, Any]], budget_s: float | None
+) -> tuple[bool | None, str | None]:
+    """Whether every TTS run found a solution within 1 s: (met, None), or (None, why)
+    when the runs cannot tell. The time to the first solution does not depend on the
+    deadline (the clock only stops a search), so any wall-clock budget can judge it; an
+    iteration budget that stopped an unsolved run cannot: with more iterations it might
+    have solved within the second."""
+    cut_by_iterations = any(not r["solved"] and r["stopped_by"] == "iterations" for r in tts_runs)
+    if budget_s is None or cut_by_iterations:
+        return None, "iteration budget"
+    met = all(r["solved"] and r["first_solution_s"] <= ONE_SECOND_TARGET_S for r in tts_runs)
+    return met, None
+
+
+def _targets(summary, depths, algorithms, budget_s, runs_by_depth) -> list[dict[str, Any]]:
+    """The targets of the planning brief, judged on all instances pooled; depths shown.
+    ``met`` is None for a target the budget cannot judge (``not_judged`` says why)."""
     targets: list[dict[str, Any]] = []
     le20 = [d for d in depths if d <= 20]
     if "tts" in algorithms and le20:
-        ok = all(
-            summary[str(d)]["tts"]["solved"] == summary[str(d)]["tts"]["instances"] for d in le20
-        )
-        targets.append(
-            {
-                "target": "TTS solves every instance of optimal depth <= 20 within 1 s",
-                "budget_s": budget_s,
-                "met": ok and budget_s is not None and budget_s <= 1.0,
-                "detail": {str(d): summary[str(d)]["tts"]["success_rate"] for d in le20},
-            }
-        )
+        met, why = _one_second_verdict([r for d in le20 for r in runs_by_depth[d]["tts"]], budget_s)
+        target = {
+            "target": "TTS solves every instance of optimal depth <= 20 within "
+            f"{ONE_SECOND_TARGET_S:g} s",
+            "budget_s": budget_s,
+            "met": met,
+            "detail": {str(d): summary[str(d)]["tts"]["success_rate"] for d in le20},
+        }
+        if why is not None:
+            target["not_judged"] = why
+        targets.append(target)
     for better, worse, bound, text in (
         ("tts", "uct", 1 / 3, "TTS needs at most a third of UCT's iterations to first solution"),
         ("ebtts", "tts", 1.0, "EBTTS needs fewer iterations to first solution than TTS"),
@@ -356,7 +426,10 @@ def _table(doc: dict[str, Any]) -> str:
             )
     lines.append("")
     for t in doc["targets"]:
-        line = f"[{'met' if t['met'] else 'MISSED'}] {t['target']}"
+        verdict = "met" if t["met"] else "MISSED"
+        if t["met"] is None:
+            verdict = f"not judged: {t['not_judged']}"
+        line = f"[{verdict}] {t['target']}"
         if t.get("ratio") is not None:
             line += f": ratio {t['ratio']['ratio']:.2f}"
         if "ratio_by_depth" in t:
@@ -396,6 +469,7 @@ def run(args: argparse.Namespace) -> int:
         summary: dict[str, dict[str, Any]] = {}
         pooled: dict[str, list[dict[str, Any]]] = {a: [] for a in algorithms}
         pooled_optimal: list[int] = []
+        runs_by_depth: dict[int, dict[str, list[dict[str, Any]]]] = {}
         for d in depths:
             runs: dict[str, list[dict[str, Any]]] = {a: [] for a in algorithms}
             optimal = []
@@ -417,6 +491,7 @@ def run(args: argparse.Namespace) -> int:
                     bar.update(1)
                 per_instance.append(record)
             summary[str(d)] = {a: _summarise(runs[a], optimal) for a in algorithms}
+            runs_by_depth[d] = runs
             for a in algorithms:
                 pooled[a].extend(runs[a])
             pooled_optimal.extend(optimal)
@@ -444,7 +519,7 @@ def run(args: argparse.Namespace) -> int:
         },
         "memory": memory_info,
         "summary": summary,
-        "targets": _targets(summary, depths, algorithms, budget_s),
+        "targets": _targets(summary, depths, algorithms, budget_s, runs_by_depth),
         "instances": per_instance,
     }
     if args.json:

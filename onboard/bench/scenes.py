@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from onboard.bench import add_parser
+from onboard.bench import add_parser, check_count, check_seed
 
 __all__ = ["register", "run"]
 
@@ -52,6 +52,8 @@ ZONE_M = 0.15  # objects in [−ZONE_M, ZONE_M]² (a 0.3 m corridor around x = 0
 MIN_SEPARATION_M = 0.06
 JITTER_M = (0.01, 0.02)
 SWEEP = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
+MIN_SCENE_OBJECTS, MAX_SCENE_OBJECTS = 2, 6
+MIN_MODEL_OBJECTS = MAX_SCENE_OBJECTS + 1  # the "extra" kind adds an object not in the scene
 
 
 class _Scenes:
@@ -73,7 +75,7 @@ class _Scenes:
         return self.rng.uniform(-ZONE_M, ZONE_M, 2)
 
     def random(self) -> tuple[list[int], np.ndarray]:
-        n = int(self.rng.integers(2, 7))
+        n = int(self.rng.integers(MIN_SCENE_OBJECTS, MAX_SCENE_OBJECTS + 1))
         objs = [int(i) for i in self.rng.choice(len(self.ids), n, replace=False)]
         xy: list[np.ndarray] = []
         for _ in objs:
@@ -140,9 +142,17 @@ def run(args: argparse.Namespace) -> int:
     )
     from onboard.recall.model import load_model
 
-    if args.memories < 2 or args.queries < 1:
-        raise ConfigError("--memories ≥ 2 and --queries ≥ 1", subject="bench scenes arguments")
+    check_count(args.memories, "--memories", minimum=2, hint="memory scenes, 2 or more")
+    check_count(args.queries, "--queries", hint="queries per kind, 1 or more")
+    check_seed(args.seed)
     model = load_model(args.model)
+    if len(model.object_ids) < MIN_MODEL_OBJECTS:
+        raise ConfigError(
+            f"the model holds {len(model.object_ids)} objects; the scenes need "
+            f"{MIN_MODEL_OBJECTS} (up to {MAX_SCENE_OBJECTS} in a scene, one more for 'extra')",
+            subject=str(args.model),
+            hint="use a model fitted on more objects (onboard recall fit)",
+        )
     metric = SceneMetric.from_model(model)
     rng = np.random.default_rng(args.seed)
     gen = _Scenes(model, rng)
@@ -322,8 +332,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog="example: onboard bench scenes --memories 200 --queries 100 --json",
     )
     p.add_argument("--model", default=str(models_dir()), help="model folder (default %(default)s)")
-    p.add_argument("--memories", type=int, default=200, help="memory scenes (default 200)")
-    p.add_argument("--queries", type=int, default=100, help="queries per kind (default 100)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--memories", type=int, default=200, help="memory scenes (default %(default)s)")
+    p.add_argument(
+        "--queries", type=int, default=100, help="queries per kind (default %(default)s)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of scenes and queries (default %(default)s)"
+    )
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")
     p.set_defaults(func=run)
