@@ -1,50 +1,132 @@
-"""Versioned JSON documents: the one reader for what the product writes with a version.
+"""JSON documents the product reads: the one reader of a JSON file, and of what the
+product writes with a version.
 
 Datasets (``manifest.json`` of ``sim-hw dataset``), recall models (``manifest.json`` of
 ``onboard recall fit``) and plans (``onboard plan --out``) are JSON objects carrying
-``format_version``; reading one fails the same way everywhere — missing, not JSON,
-another version — with an error that names the file and says how to make a good one.
+``format_version``; scene files are JSON without one. Reading any of them fails the same
+way everywhere — missing, a folder, unreadable, not UTF-8, not JSON, not the kind of
+document asked for, another version — with an error that names the file and says how to
+make a good one.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
 from onboard.errors import OnboardError
 
-__all__ = ["read_versioned_json"]
+__all__ = ["read_json", "read_versioned_json", "versioned_document"]
 
 
-def read_versioned_json(
-    path: str | Path, *, version: int, error: type[OnboardError], kind: str, remedy: str
-) -> dict[str, Any]:
-    """The JSON object at ``path`` if it exists, is a JSON object and has ``version``.
+def read_json(path: str | Path, *, error: type[OnboardError], kind: str, remedy: str) -> Any:
+    """The JSON value in the file at ``path``: ``error`` naming the file when it is
+    missing, a folder, unreadable, not UTF-8 or not JSON (nesting too deep included).
 
-    ``kind`` names the document in the messages ("dataset manifest", "plan");
-    ``remedy`` is the hint of every error.
+    ``kind`` names the document in the messages ("plan", "scene"); ``remedy`` is the
+    hint of every error.
     """
     p = Path(path)
     if not p.exists():
         raise error(f"missing {kind}", subject=str(p), hint=remedy)
+    if p.is_dir():
+        raise error(f"{kind} is a folder, not a file", subject=str(p), hint=remedy)
     try:
-        doc = json.loads(p.read_text())
+        text = p.read_bytes().decode("utf-8")
+    except OSError as exc:
+        why = exc.strerror or exc.__class__.__name__
+        raise error(f"{kind} cannot be read ({why})", subject=str(p), hint=remedy) from None
+    except UnicodeDecodeError as exc:
+        raise error(
+            f"{kind} is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})",
+            subject=str(p),
+            hint=remedy,
+        ) from None
+    try:
+        return json.loads(text)
     except json.JSONDecodeError as exc:
         raise error(
             f"{kind} is not valid JSON (line {exc.lineno} column {exc.colno})",
             subject=str(p),
             hint=remedy,
         ) from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except RecursionError:
         raise error(
-            f"{kind} cannot be read ({exc.__class__.__name__})", subject=str(p), hint=remedy
+            f"{kind} is not valid JSON (nested too deeply)", subject=str(p), hint=remedy
         ) from None
-    found = doc.get("format_version") if isinstance(doc, dict) else None
-    if found != version:
+    except ValueError as exc:  # an integer too long to convert
+        raise error(f"{kind} is not valid JSON ({exc})", subject=str(p), hint=remedy) from None
+
+
+def read_versioned_json(
+    path: str | Path,
+    *,
+    version: int,
+    error: type[OnboardError],
+    kind: str,
+    remedy: str,
+    also_reads: Collection[int] = (),
+) -> dict[str, Any]:
+    """The JSON object at ``path`` if it is readable JSON (:func:`read_json`) and a
+    versioned document of this kind (:func:`versioned_document`)."""
+    doc = read_json(path, error=error, kind=kind, remedy=remedy)
+    return versioned_document(
+        doc,
+        source=str(path),
+        version=version,
+        error=error,
+        kind=kind,
+        remedy=remedy,
+        also_reads=also_reads,
+    )
+
+
+def versioned_document(
+    doc: Any,
+    *,
+    source: str,
+    version: int,
+    error: type[OnboardError],
+    kind: str,
+    remedy: str,
+    also_reads: Collection[int] = (),
+) -> dict[str, Any]:
+    """``doc`` if it is a JSON object with ``format_version`` ``version`` (or one of
+    ``also_reads``, older versions the caller still reads); ``error`` naming ``source``
+    otherwise.
+
+    A JSON object without ``format_version`` is "not a {kind}" (another document: an
+    experience memory given as a plan says so), not a version mismatch.
+    """
+    if not isinstance(doc, dict):
         raise error(
-            f"{kind} format version {found!r}, this onboard reads {version}",
-            subject=str(p),
+            f"not a {kind}: a JSON {_json_kind(doc)}, not an object", subject=source, hint=remedy
+        )
+    if "format_version" not in doc:
+        other = doc.get("format")
+        what = f"a {other!r} document" if isinstance(other, str) else "it has no format_version"
+        raise error(f"not a {kind} ({what})", subject=source, hint=remedy)
+    found = doc["format_version"]
+    readable = sorted({version, *also_reads})
+    # bool is an int in Python: `true` must not pass for version 1.
+    if isinstance(found, bool) or not isinstance(found, int) or found not in readable:
+        reads = " and ".join(map(str, readable))
+        shown = repr(found) if len(repr(found)) <= 40 else repr(found)[:37] + "..."
+        raise error(
+            f"{kind} format version {shown}, this onboard reads {reads}",
+            subject=source,
             hint=remedy,
         )
     return doc
+
+
+def _json_kind(value: object) -> str:
+    if isinstance(value, list):
+        return "list"
+    if isinstance(value, str):
+        return "string"
+    if isinstance(value, bool) or value is None:
+        return "literal"
+    return "number"

@@ -58,6 +58,7 @@ __all__ = [
     "ProtocolConfig",
     "RunGeometry",
     "RunResult",
+    "check_fits_protocol",
     "run_geometry",
     "run_protocol",
 ]
@@ -441,6 +442,21 @@ class _ProtocolWorld:
                 drive(rob, w, w)
 
 
+def check_fits_protocol(
+    spec: ObjectSpec, config: ProtocolConfig | None = None, robot: EPuckSpec = EPUCK1
+) -> None:
+    """ObjectLoadError unless the protocol's arena holds the object in any orientation
+    with room for the robot's start gap, its body and its drive. The one size rule for
+    objects: the protocol applies it, and so does every scene read from a file (its
+    objects are probed with this protocol when a plan recalls or remembers)."""
+    from onboard.objects import check_fits_arena
+
+    cfg = config or ProtocolConfig()
+    drive_m = cfg.wheel_rad_s * robot.wheel_radius_m * (cfg.duration_s - cfg.still_s)
+    check_fits_arena(
+        spec, cfg.arena_half_size_m, cfg.start_gap_m + 2.0 * robot.body_radius_m + drive_m
+    )
+
 def run_protocol(
     spec: ObjectSpec,
     config: ProtocolConfig | None = None,
@@ -453,14 +469,9 @@ def run_protocol(
     Each run's log depends only on the spec, the configuration and the run's index, not
     on which other runs are requested. ``base_orientation_xyzw``: see :func:`run_geometry`.
     """
-    from onboard.objects import check_fits_arena
-
     cfg = config or ProtocolConfig()
     cfg.validate()
-    drive_m = cfg.wheel_rad_s * robot.wheel_radius_m * (cfg.duration_s - cfg.still_s)
-    check_fits_arena(
-        spec, cfg.arena_half_size_m, cfg.start_gap_m + 2.0 * robot.body_radius_m + drive_m
-    )
+    check_fits_protocol(spec, cfg, robot)
     geoms = run_geometry(spec.bbox_half_extents_m, cfg, robot, base_orientation_xyzw)
     wanted = range(len(geoms)) if runs is None else sorted(set(runs))
     by_down: dict[int, list[RunGeometry]] = {}

@@ -8,10 +8,14 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from onboard import __version__
 from onboard.console import emit_json, run_command
 from onboard.objects import SET_NAMES
+
+if TYPE_CHECKING:
+    from onboard.physics import PhysicsConfig
 
 _EXAMPLES_DATASET = """examples:
   sim-hw dataset --set primitive --objects 4 --out out/prim4
@@ -19,15 +23,44 @@ _EXAMPLES_DATASET = """examples:
   sim-hw dataset --set combined --out data/combined --obj ~/scans/chair.obj
 
 An interrupted run resumes where it stopped when started again with the same folder
-and parameters: finished objects are skipped."""
+and parameters: finished objects are skipped. A run asking for fewer objects than the
+folder holds keeps the finished ones in the manifest (the loader still sees them).
+An object that fails is listed under failures in the manifest and the run carries on;
+exit status 1 when no object of the folder is finished."""
+
+# The physics timestep a command accepts: from 0.1 ms (a reference run; finer gains
+# nothing and takes hours) to the protocol's 0.05 s sample period.
+_TIMESTEP_MIN_S = 1e-4
+_TIMESTEP_MAX_S = 0.05
+
+
+def _physics(timestep_s: float | None, *, divides_s: float | None = None) -> PhysicsConfig:
+    """The PhysicsConfig of --timestep-s (the default when not given), or a ConfigError
+    naming the flag: out of range, not finite, or not dividing ``divides_s``."""
+    from onboard.errors import ConfigError
+    from onboard.physics import PhysicsConfig
+
+    if timestep_s is None:
+        return PhysicsConfig()
+    hint = f"give a timestep from {_TIMESTEP_MIN_S:g} to {_TIMESTEP_MAX_S:g} s"
+    if not (_TIMESTEP_MIN_S <= timestep_s <= _TIMESTEP_MAX_S):  # also refuses nan
+        raise ConfigError(f"{timestep_s:g} s is out of range", subject="--timestep-s", hint=hint)
+    if divides_s is not None:
+        steps = divides_s / timestep_s
+        if abs(steps - round(steps)) > 1e-9:
+            raise ConfigError(
+                f"{timestep_s:g} s does not divide the {divides_s:g} s sample period",
+                subject="--timestep-s",
+                hint=f"{hint} that divides {divides_s:g} s, e.g. 0.005, 0.001 or 0.0025",
+            )
+    return PhysicsConfig(timestep_s=timestep_s)
 
 
 def _cmd_selftest(args: argparse.Namespace) -> int:
     from onboard.epuck import epuck_spec
-    from onboard.physics import PhysicsConfig
     from sim_hw.selftest import run_selftest
 
-    cfg = PhysicsConfig(timestep_s=args.timestep_s) if args.timestep_s else PhysicsConfig()
+    cfg = _physics(args.timestep_s)
     report = run_selftest(epuck_spec(args.variant), cfg)
     if args.json:
         emit_json(report.to_dict())
@@ -44,11 +77,10 @@ def _cmd_selftest(args: argparse.Namespace) -> int:
 
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
-    from onboard.physics import PhysicsConfig
     from onboard.protocol import ProtocolConfig
     from sim_hw.dataset import generate
 
-    physics = PhysicsConfig(timestep_s=args.timestep_s) if args.timestep_s else PhysicsConfig()
+    physics = _physics(args.timestep_s, divides_s=ProtocolConfig().sample_period_s)
     cfg = ProtocolConfig(start_gap_m=args.start_gap_m, physics=physics)
     report = generate(
         args.set,
@@ -67,14 +99,19 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(report.to_dict())
     else:
+        kept = f", {report.objects_kept} kept from earlier runs" if report.objects_kept else ""
         print(
             f"{report.objects_done}/{report.objects_total} objects in {report.out_dir} "
-            f"({report.objects_skipped} already there), {len(report.failures)} failed, "
+            f"({report.objects_skipped} already there{kept}), {len(report.failures)} failed, "
             f"{report.wall_s:.1f} s",
             file=sys.stderr,
         )
         for f in report.failures:
             print(f"  failed: {f['object_id']}: {f['error']}", file=sys.stderr)
+    if report.objects_done == 0:
+        # Nothing to load: scripts chaining `onboard recall fit` must not go on.
+        print("sim-hw dataset: no object finished", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -137,10 +174,13 @@ def _push_line(push: dict) -> str:
     return ", ".join(words)
 
 
-def _cmd_execute(args: argparse.Namespace) -> int:
+# `sim-hw execute`: whether the executed plan cleared the way (2 is a bad input).
+EXIT_PASSABLE = 0
+EXIT_STILL_BLOCKED = 1
 
-    from onboard.errors import ConfigError
-    from onboard.obstruction.plan import load_scene, plan_actions, read_plan
+
+def _cmd_execute(args: argparse.Namespace) -> int:
+    from onboard.obstruction.plan import describe_push, load_scene, read_plan
     from sim_hw.execute import execute_plan
     from sim_hw.scenarios import scenario, scenario_names
 
@@ -149,18 +189,8 @@ def _cmd_execute(args: argparse.Namespace) -> int:
     else:
         scene = load_scene(args.scenario)
     plan = read_plan(args.plan)
-    if plan["scenario"] != scene.name:
-        raise ConfigError(
-            f"the plan is for scenario {plan['scenario']!r}, not {scene.name!r}",
-            subject=args.plan,
-            hint=f"plan {scene.name} with `onboard plan --scenario {scene.name} --out FILE`",
-        )
-    predicted = plan.get("predicted_utility")
-    report = execute_plan(
-        scene,
-        plan_actions(scene, plan, source=args.plan),
-        predicted_utility=float(predicted) if isinstance(predicted, int | float) else None,
-    )
+    actions = plan.actions_for(scene, scene_source=args.scenario)
+    report = execute_plan(scene, actions, predicted_utility=plan.predicted_utility)
     if args.json:
         emit_json(report.to_dict())
     else:
@@ -170,9 +200,11 @@ def _cmd_execute(args: argparse.Namespace) -> int:
             + (f" (imagined {pred:.2f})" if pred is not None else "")
             + (", passable" if report.passable else ", still blocked")
         )
-        for p in report.pushes:
-            print(f"  {p['action']}: " + _push_line(p))
-    return 0
+        # One record per push, in the plan's order (skipped pushes included).
+        for a, p in zip(actions, report.pushes, strict=True):
+            words = describe_push(a, scene.objects[a.object_index].spec.object_id)
+            print(f"  {words}: " + _push_line(p))
+    return EXIT_PASSABLE if report.passable else EXIT_STILL_BLOCKED
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -187,19 +219,27 @@ def build_parser() -> argparse.ArgumentParser:
         "selftest",
         help="measure the emulated e-puck against its specification (json)",
         description="Drive, spin, count steps and read the IR sensors of an emulated "
-        "e-puck; compare each figure with the specification (5 %% tolerance). "
+        "e-puck; compare each figure with the specification (5 % tolerance). "
         "Exit status 1 when a figure is out of tolerance.",
     )
     st.add_argument("--variant", default="epuck1", choices=["epuck1", "epuck2"])
-    st.add_argument("--timestep-s", type=float, default=None, help="physics timestep")
+    st.add_argument(
+        "--timestep-s",
+        type=float,
+        default=None,
+        metavar="S",
+        help=f"physics timestep, {_TIMESTEP_MIN_S:g} to {_TIMESTEP_MAX_S:g} s (default 0.005)",
+    )
     st.add_argument("--json", action="store_true", help="one JSON document on stdout")
     st.set_defaults(func=_cmd_selftest)
 
     ds = cmds.add_parser(
         "dataset",
         help="generate the object-interaction dataset (thesis §4.3)",
-        description="Run the 120-run interaction protocol on every object of a set and "
-        "write CSV (robot, object, both, contacts), MCAP and a manifest.",
+        # Raw formatting (for the examples): the description is broken into lines here.
+        description="Run the 120-run interaction protocol on every object of a set and\n"
+        "write, per object, samples.npz (the arrays the loader reads; always written),\n"
+        "CSV (robot, object, both, contacts) and MCAP; and a manifest for the folder.",
         epilog=_EXAMPLES_DATASET,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -212,19 +252,24 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="number of objects (default: the whole set)",
     )
-    ds.add_argument("--workers", type=int, default=1, metavar="N", help="worker processes")
+    ds.add_argument(
+        "--workers", type=int, default=1, metavar="N", help="worker processes (default 1)"
+    )
     ds.add_argument("--seed", type=int, default=0, help="catalogue seed (default 0)")
     ds.add_argument(
         "--start-gap-m",
         type=float,
         default=0.03,
+        metavar="M",
         help="gap between robot and bounding box at the start (default 0.03)",
     )
     ds.add_argument(
         "--timestep-s",
         type=float,
         default=None,
-        help="physics timestep (default 0.005; must divide 0.05)",
+        metavar="S",
+        help=f"physics timestep, {_TIMESTEP_MIN_S:g} to {_TIMESTEP_MAX_S:g} s, dividing the "
+        "0.05 s sample period (default 0.005)",
     )
     ds.add_argument("--variant", default="epuck1", choices=["epuck1", "epuck2"])
     ds.add_argument(
@@ -232,10 +277,10 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="PATH",
-        help="add a user OBJ mesh (repeatable)",
+        help="add a user OBJ mesh (repeatable; a missing file is refused up front)",
     )
     ds.add_argument("--no-csv", action="store_true", help="skip the CSV logs")
-    ds.add_argument("--no-mcap", action="store_true", help="skip the MCAP logs")
+    ds.add_argument("--no-mcap", action="store_true", help="skip the MCAP logs (the npz stays)")
     ds.add_argument(
         "--png", action="store_true", help="draw each object's pushes (trajectories.png)"
     )
@@ -268,7 +313,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="execute a plan in the emulated world and report the outcome (json)",
         description="Build the scenario in a fresh emulated world, drive the e-puck "
         "through its hardware interface to each push's approach pose and push; report "
-        "the widest-path utility achieved beside the plan's predicted one.",
+        "the widest-path utility achieved beside the plan's predicted one. The plan must "
+        "have been made for this very scene (same name and scene_sha256, each action's "
+        "object_id at its object_index). Exit status: 0 the way is clear (passable), 1 "
+        "still blocked, 2 bad input (a scene or plan file refused).",
         epilog="example: onboard plan --scenario one-box --out plan.json && "
         "sim-hw execute --scenario one-box --plan plan.json --json",
     )

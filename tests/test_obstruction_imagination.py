@@ -29,7 +29,7 @@ def scene() -> ObstructionScene:
     return ObstructionScene(
         "test-two",
         ARENA,
-        (resting_pose(BOX, 0.0, 0.04), resting_pose(SMALL, 0.05, -0.09)),
+        (resting_pose(BOX, 0.0, 0.04), resting_pose(SMALL, 0.075, -0.09)),  # 5 mm apart
         (Pose2D(-0.45, 0.0, 0.0),),
     )
 
@@ -168,20 +168,25 @@ def test_a_plan_that_does_not_fit_the_scene_is_rejected(scene):
 
 
 def test_execute_cli_reports_the_outcome_of_a_plan_for_a_suite_scenario(cli, tmp_path):
+    from sim_hw.scenarios import scenario
+
+    push = {"object_index": 0, "object_id": "box-plank", "direction": 0, "offset": -0.3}
     plan = tmp_path / "plan.json"
     plan.write_text(
         json.dumps(
             {
-                "format_version": 1,
+                "format_version": 2,
                 "scenario": "one-box",
+                "scene_sha256": scenario("one-box").fingerprint(),
                 "predicted_utility": 1.5,
-                "actions": [{"object_index": 0, "direction": 0, "offset": -0.3, "duration_s": 2.0}],
+                "actions": [{**push, "duration_s": 2.0}],
             }
         )
     )
     r = cli("sim-hw", "execute", "--scenario", "one-box", "--plan", str(plan), "--json")
-    assert r.returncode == 0, r.stderr
+    assert r.returncode in (0, 1), r.stderr
     doc = json.loads(r.stdout)
+    assert r.returncode == (0 if doc["passable"] else 1)
     assert doc["scenario"] == "one-box" and doc["predicted_utility"] == 1.5
     assert doc["achieved_utility"] > doc["initial_utility"]
 

@@ -78,10 +78,14 @@ def test_remember_adds_to_its_file_and_never_replaces_it_by_the_recalled_memory(
 
 
 def _plan_file(tmp_path: Path, **change) -> Path:
+    from sim_hw.scenarios import scenario
+
+    push = {"object_index": 0, "object_id": "box-plank", "direction": 0, "offset": -0.3}
     plan = {
-        "format_version": 1,
+        "format_version": 2,
         "scenario": "one-box",
-        "actions": [{"object_index": 0, "direction": 0, "offset": -0.3, "duration_s": 2.0}],
+        "scene_sha256": scenario("one-box").fingerprint(),
+        "actions": [{**push, "duration_s": 2.0}],
     }
     plan.update(change)
     p = tmp_path / "plan.json"

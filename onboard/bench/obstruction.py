@@ -1,7 +1,7 @@
 """onboard bench obstruction: UCT, TTS and EBTTS on the scenario suite.
 
-Per scenario (--names, default every scenario in --scenarios), budget (--budgets,
-default 2, 5, 10 s) and algorithm (--algos), over --seeds seeds: how many seeds solve
+Per scenario (--names, default every scenario in --scenarios), budget (--budgets)
+and algorithm (--algos), over --seeds seeds: how many seeds solve
 (a plan reaching utility ≥ 1 in the imagination within the budget), the median number
 of imagined pushes to the first solution (each search stops at its first goal), and how
 many solved plans still reach utility ≥ 1 when executed in the emulated world
@@ -81,7 +81,7 @@ def _execute(scene_file: Path, plan: dict[str, Any], tmp: Path) -> float | None:
         text=True,
         timeout=600,
     )
-    if r.returncode != 0:
+    if r.returncode not in (0, 1):  # 0 passable, 1 still blocked: both report the outcome
         return None
     return float(json.loads(r.stdout)["achieved_utility"])
 
@@ -211,7 +211,7 @@ def _check_options(args: argparse.Namespace) -> tuple[list[str], list[float], li
         raise ConfigError(
             f"must be a positive number of seconds, got {args.memory_budget_s:g}",
             subject="--memory-budget-s",
-            hint="TTS's budget for solving each scenario to remember it (default 10)",
+            hint="TTS's budget for solving each scenario to remember it",
         )
     if not 0.0 <= args.min_recall_q <= 1.0:
         raise ConfigError(
@@ -581,7 +581,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--budgets",
         default="2,5,10",
-        help="comma-separated wall-clock planning budgets, s (default 2,5,10)",
+        help="comma-separated wall-clock planning budgets, s (default %(default)s)",
     )
     p.add_argument(
         "--algos",
@@ -592,14 +592,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--seeds",
         type=int,
         default=3,
-        help="seeds per scenario, budget and algorithm (default 3)",
+        help="seeds per scenario, budget and algorithm (default %(default)s)",
     )
     p.add_argument(
         "--memory-budget-s",
         type=float,
         default=10.0,
         metavar="S",
-        help="TTS budget for solving each scenario once to remember it, s (default 10)",
+        help="TTS budget for solving each scenario once to remember it, s (default %(default)g)",
     )
     p.add_argument(
         "--memory",

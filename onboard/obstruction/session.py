@@ -207,6 +207,7 @@ class PlanResult:
         doc: dict[str, Any] = {
             "format_version": PLAN_FORMAT_VERSION,
             "scenario": rq.scene.name,
+            "scene_sha256": rq.scene.fingerprint(),
             "algo": rq.algo,
             "seed": rq.seed,
             "budget_s": rq.budget_s,
