@@ -10,6 +10,7 @@ only maps its options to the library's requests and prints the results: planning
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import json
 import os
@@ -52,7 +53,7 @@ def _cmd_recall_fit(args: argparse.Namespace) -> int:
     command = "onboard recall fit " + " ".join(
         [*(f"--data {d}" for d in args.data), f"--out {args.out}", f"--view {args.view}"]
         + ([f"--variance {args.variance}"] if args.variance != 0.9 else [])
-        + ([f"--components {args.components}"] if args.components else [])
+        + ([f"--components {args.components}"] if args.components is not None else [])
     )
     _, card = fit_model(
         args.data,
@@ -80,14 +81,15 @@ def _cmd_recall_evaluate(args: argparse.Namespace) -> int:
 
     command = "onboard recall evaluate " + " ".join(
         [*(f"--data {d}" for d in args.data), f"--out {args.out}", f"--seed {args.seed}"]
-        + ([f"--discussion {args.discussion}"] if args.discussion else [])
+        + ([f"--discussion {args.discussion}"] if args.discussion is not None else [])
     )
     summary = run_evaluate(
         args.data,
         args.out,
         seed=args.seed,
-        views=args.views.split(",") if args.views else VIEWS,
-        techniques=args.techniques.split(",") if args.techniques else None,
+        # An empty list ("--views ''") is refused by run_evaluate, not read as "all".
+        views=args.views.split(",") if args.views is not None else VIEWS,
+        techniques=args.techniques.split(",") if args.techniques is not None else None,
         discussion_file=args.discussion,
         command=command,
     )
@@ -104,21 +106,69 @@ def _plural(n: int, word: str) -> str:
     return f"{n} {word}es" if word.endswith(("s", "sh", "ch", "x")) else f"{n} {word}s"
 
 
-def _writable(path: str | None, what: str) -> None:
-    """Create the parent folder of an output file now, before hours of work, or fail."""
+def _writable(path: str | None, flag: str, what: str) -> None:
+    """Check an output file now, before hours of work, and create its folder: not a
+    folder, a writable place; a --png must end in .png (the picture is a PNG whatever
+    the name, and a name without a suffix would get one appended)."""
     if path is None:
         return
     from onboard.errors import OutputError
 
-    parent = Path(path).resolve().parent
+    p = Path(path)
+    subject = f"{flag} {path}"
+    if p.is_dir():
+        raise OutputError(
+            f"is a folder; the {what} is written to a file",
+            subject=subject,
+            hint=f"give a file name, e.g. {p / _OUTPUT_EXAMPLES[flag]}",
+        )
+    if flag == "--png" and p.suffix.lower() != ".png":
+        raise OutputError(
+            f"the {what} is written as a PNG image",
+            subject=subject,
+            hint=f"give a file name ending in .png, e.g. {p.with_suffix('.png')}",
+        )
+    parent = p.resolve().parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(
-            f"cannot create the folder for the {what} ({exc.strerror})", subject=path
+            f"cannot create the folder {parent} for the {what} ({exc.strerror or exc})",
+            subject=subject,
         ) from None
     if not os.access(parent, os.W_OK):
-        raise OutputError(f"cannot write the {what} into {parent}", subject=path)
+        raise OutputError(f"cannot write the {what} into {parent}", subject=subject)
+    if p.exists() and not os.access(p, os.W_OK):
+        raise OutputError(f"cannot write over the existing {what}", subject=subject)
+
+
+_OUTPUT_EXAMPLES = {"--out": "plan.json", "--png": "plan.png", "--remember": "memory.json"}
+
+
+def _check_plan_outputs(args: argparse.Namespace) -> None:
+    """Every output of `onboard plan` checked before the search: each a writable file,
+    and none the same file as another output or an input (a plan written over the
+    memory, or over the scene, would lose it)."""
+    from onboard.errors import OutputError
+
+    outputs = [("--out", args.out, "plan"), ("--png", args.png, "picture")]
+    outputs.append(("--remember", args.remember, "memory"))
+    named = [(flag, path) for flag, path, _ in outputs if path is not None]
+    inputs = [("--memory", args.memory)] if args.memory else []
+    if Path(args.scenario).is_file():
+        inputs.append(("--scenario", args.scenario))
+    for i, (flag, path) in enumerate(named):
+        for other, other_path in named[i + 1 :] + inputs:
+            if other == "--memory" and flag == "--remember":
+                continue  # remembering into the memory recalled from is allowed
+            if Path(path).resolve() == Path(other_path).resolve():
+                raise OutputError(
+                    f"is also the {other} file, which it would overwrite",
+                    subject=f"{flag} {path}",
+                    hint=f"give {flag} another file name",
+                )
+    for flag, path, what in outputs:
+        _writable(path, flag, what)
 
 
 # The planning request's fields as `onboard plan` names them.
@@ -134,14 +184,18 @@ _PLAN_FLAGS = {
 }
 
 
-def _load_memories(args: argparse.Namespace, session: Any) -> tuple[Any, Any]:
+def _load_memories(
+    args: argparse.Namespace, session: Any, dimensions: int | None
+) -> tuple[Any, Any]:
     """The memory to recall from (--memory, ebtts only) and the one to remember into
-    (--remember: added to, never replaced by what --memory holds; it may be that file)."""
+    (--remember: added to, never replaced by what --memory holds; it may be that file),
+    both read and checked against the recall model's RRV ``dimensions`` now, before the
+    search."""
     from onboard.obstruction.experience import ExperienceMemory
 
     recall_from = None
     if args.memory and args.algo == "ebtts":
-        recall_from = ExperienceMemory.load(args.memory)
+        recall_from = ExperienceMemory.load(args.memory, dimensions=dimensions)
     elif args.memory:
         print(f"onboard: --memory is only used by --algo ebtts, not {args.algo}", file=sys.stderr)
     keep = None
@@ -152,18 +206,44 @@ def _load_memories(args: argparse.Namespace, session: Any) -> tuple[Any, Any]:
         if same:
             keep = recall_from
         elif Path(args.remember).exists():
-            keep = ExperienceMemory.load(args.remember)
+            keep = ExperienceMemory.load(args.remember, dimensions=dimensions)
         else:
             keep = session.empty_memory()
     return recall_from, keep
+
+
+def _remember(keep: Any, path: str) -> tuple[str, ...]:
+    """Add ``keep``'s new memories to the file ``path``; the ids saved. When the file
+    cannot take them (it became unreadable, or its lock stays held), the memory is
+    written to a new file beside it, named in the error, so the search is not lost."""
+    import tempfile
+
+    from onboard.errors import OnboardError
+
+    try:
+        return keep.save_merged(path)
+    except OnboardError as exc:
+        p = Path(path)
+        try:
+            fd, name = tempfile.mkstemp(
+                prefix=f"{p.stem}.unsaved-", suffix=p.suffix or ".json", dir=p.parent
+            )
+            os.close(fd)
+            keep.save(name)
+        except (OSError, OnboardError):
+            raise exc from None
+        raise type(exc)(
+            exc.what,
+            subject=exc.subject,
+            hint=f"this run's memory is in {name}; {exc.hint}" if exc.hint else name,
+        ) from None
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     from onboard.obstruction.plan import load_scene
     from onboard.obstruction.session import PlanningSession, PlanRequest, PlanRequestError
 
-    for path, what in ((args.out, "plan"), (args.png, "picture"), (args.remember, "memory")):
-        _writable(path, what)
+    _check_plan_outputs(args)
     scene = load_scene(args.scenario, args.scenarios)
     try:
         model = None
@@ -172,7 +252,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
             model = load_model(args.models)
         session = PlanningSession(model)
-        memory, keep = _load_memories(args, session)
+        memory, keep = _load_memories(
+            args, session, model.n_components if model is not None else None
+        )
         result = session.plan(
             PlanRequest(
                 scene=scene,
@@ -196,10 +278,19 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             hint=exc.hint or ("give --memory FILE" if exc.field == "memory" else ""),
         ) from None
     if keep is not None:
-        keep.save(args.remember)
+        # Added to the file as it is now (other runs may have remembered into it since
+        # it was read): the ids it was saved under.
+        result = dataclasses.replace(result, remembered=_remember(keep, args.remember))
     doc = result.to_dict()
     if args.out:
-        Path(args.out).write_text(json.dumps(doc, indent=1) + "\n")
+        from onboard.errors import OutputError
+
+        try:
+            Path(args.out).write_text(json.dumps(doc, indent=1) + "\n")
+        except OSError as exc:
+            raise OutputError(
+                f"cannot write the plan ({exc.strerror or exc})", subject=f"--out {args.out}"
+            ) from None
     if args.png:
         from onboard.obstruction.drawing import draw_plan
 
@@ -268,7 +359,7 @@ def _print_plan(result: Any, args: argparse.Namespace) -> None:
 
 def _add_plan(commands: argparse._SubParsersAction) -> None:
     from onboard.obstruction.experience import DEFAULT_RECALL_Q
-    from onboard.paths import models_dir, scenarios_dir
+    from onboard.paths import MODELS_DIR_RULE, models_dir, scenarios_dir
     from onboard.planning import ALGORITHMS
 
     p = commands.add_parser(
@@ -296,7 +387,8 @@ def _add_plan(commands: argparse._SubParsersAction) -> None:
         "--scenarios",
         default=str(scenarios_dir()),
         metavar="DIR",
-        help="folder of scenario JSON files (default: the shipped suite, %(default)s)",
+        help="folder of scenario JSON files (default: scenarios/ of the default --models "
+        "folder, else the shipped suite; here %(default)s)",
     )
     p.add_argument(
         "--algo",
@@ -347,7 +439,9 @@ def _add_plan(commands: argparse._SubParsersAction) -> None:
         default=None,
         metavar="FILE",
         help="add the solved plan's scenes to this experience memory (created if absent; "
-        "may be the --memory file)",
+        "may be the --memory file). Runs remembering into one file at the same time all "
+        "keep their memories: each adds to what the file holds when it saves (locking "
+        "it with FILE.lock meanwhile)",
     )
     p.add_argument(
         "--remember-mode",
@@ -360,11 +454,14 @@ def _add_plan(commands: argparse._SubParsersAction) -> None:
         "--models",
         default=str(models_dir()),
         metavar="DIR",
-        help="recall model folder (default %(default)s)",
+        help=f"recall model folder (default: {MODELS_DIR_RULE}; here %(default)s)",
     )
     p.add_argument("--out", default=None, metavar="PLAN.json", help="write the plan here")
     p.add_argument(
-        "--png", default=None, metavar="FILE", help="draw the scene before and after the plan"
+        "--png",
+        default=None,
+        metavar="PICTURE.png",
+        help="draw the scene before and after the plan (a PNG image: the name ends in .png)",
     )
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")
     p.set_defaults(func=_cmd_plan)
@@ -402,7 +499,13 @@ def _add_recall(commands: argparse._SubParsersAction) -> None:
         default=0.9,
         help="explained variance that chooses the dimension (default 0.9)",
     )
-    fit.add_argument("--components", type=int, default=None, help="fixed dimension instead")
+    fit.add_argument(
+        "--components",
+        type=int,
+        default=None,
+        metavar="D",
+        help="fixed dimension instead (1 to the number of objects)",
+    )
     fit.add_argument("--json", action="store_true", help="one JSON document on stdout")
     fit.set_defaults(func=_cmd_recall_fit)
 
@@ -421,8 +524,14 @@ def _add_recall(commands: argparse._SubParsersAction) -> None:
     )
     ev.add_argument("--out", required=True, metavar="DIR", help="report folder")
     ev.add_argument("--seed", type=int, default=0, help="seed of the stochastic techniques")
-    ev.add_argument("--views", default=None, help="comma-separated subset of views")
-    ev.add_argument("--techniques", default=None, help="comma-separated subset of techniques")
+    ev.add_argument(
+        "--views", default=None, help=f"comma-separated subset of {', '.join(VIEWS)} (default all)"
+    )
+    ev.add_argument(
+        "--techniques",
+        default=None,
+        help="comma-separated subset of the ten techniques, e.g. pca,sammon,tsne (default all)",
+    )
     ev.add_argument(
         "--discussion",
         default=None,

@@ -20,12 +20,23 @@ and by everything that reads a dataset back (``onboard recall ...``)::
 CSV columns: ``t_s`` then the 16 fields of :data:`onboard.protocol.FIELDS` per body
 (prefixed ``robot_`` / ``object_`` in the "both" form). Contacts: ``sample,t_s``.
 In the MCAP, run r's sample at time t is logged at ``r · duration + t`` ("protocol time").
+
+Reading trusts no byte: one validator per document — :func:`read_manifest`,
+:func:`read_object_json`, :func:`read_samples` — used by every command that reads a
+dataset (the loader, ``sim-hw dataset`` resuming a folder). Each returns the document as
+the writer makes it or raises one :class:`DatasetError` naming the file: wrong JSON,
+wrong types, object ids that are not plain folder names, arrays of another shape or
+dtype than the object's record says, non-finite or unphysical samples, sample times
+that are not the protocol's.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import os
+import re
 import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -38,7 +49,8 @@ from onboard.errors import OnboardError
 from onboard.manifest import read_versioned_json
 from onboard.messages.schemas import json_schema, message_info, to_payload
 from onboard.messages.types import BodyState, Contact, ProtocolRun, ProtocolRunGeometry
-from onboard.protocol import FIELDS, ObjectProtocolResult, RunGeometry
+from onboard.npz import ArraySpec, read_npz
+from onboard.protocol import DOWN_FACES, FIELDS, OUT_FACES, ObjectProtocolResult, RunGeometry
 
 if TYPE_CHECKING:
     from onboard.recording import McapRecorder
@@ -49,6 +61,10 @@ __all__ = [
     "DatasetError",
     "ObjectLog",
     "open_dataset",
+    "read_manifest",
+    "read_object_json",
+    "read_samples",
+    "valid_object_id",
     "write_object",
 ]
 
@@ -61,9 +77,19 @@ MCAP_FILE = "protocol.mcap"
 
 _BODIES = ("robot", "object")
 
+# Bounds of what the readers accept, far beyond any protocol (the full one logs 120 runs
+# of 301 samples): they keep a damaged record from asking for gigabytes.
+_MAX_RUNS = 10_000
+_MAX_RUN_SAMPLES = 2_000_000  # runs × samples: 512 MB of float64 samples
+# No logged position, angle, quaternion entry or velocity comes near this; a sample
+# beyond it is damage, and would overflow the squares of the recall metric.
+_MAX_ABS_SAMPLE = 1e6
+_OBJECT_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,199}")  # a plain folder name
+_MANIFEST_REMEDY = "generate the dataset with this version: sim-hw dataset --set SET --out DIR"
+
 
 class DatasetError(OnboardError):
-    """A dataset folder is missing, incomplete or of another format."""
+    """A dataset folder is missing, incomplete, damaged or of another format."""
 
 
 @dataclass(frozen=True)
@@ -77,9 +103,19 @@ class ObjectLog:
     samples: np.ndarray  # (n_runs, n_samples, 2, len(FIELDS)); body 0 robot, 1 object
     contact: np.ndarray  # (n_runs, n_samples) bool
     summary: dict[str, Any]
+    still_s: float  # when the wheels start: the end of the protocol's still phase
 
     def field_index(self, name: str) -> int:
         return FIELDS.index(name)
+
+    def object_displacements_m(self) -> np.ndarray:
+        """Per run, the planar distance the object moved from the moment the wheels
+        start to the end of the run (the summary's displacements)."""
+        if not len(self.time_s):
+            return np.zeros(len(self.samples))
+        start = min(int(np.searchsorted(self.time_s, self.still_s - 1e-9)), len(self.time_s) - 1)
+        moved = self.samples[:, -1, 1, :2] - self.samples[:, start, 1, :2]
+        return np.hypot(moved[:, 0], moved[:, 1])
 
     @classmethod
     def from_result(cls, spec: dict[str, Any], result: ObjectProtocolResult) -> ObjectLog:
@@ -92,6 +128,7 @@ class ObjectLog:
             samples=result.samples_array(),
             contact=result.contact_array(),
             summary=summarise(result),
+            still_s=result.config.still_s,
         )
 
 
@@ -225,6 +262,190 @@ def _write_mcap(path: Path, result: ObjectProtocolResult) -> None:
                     rec.write("/protocol/contact", ts, to_payload(contact))
 
 
+# -- reading: one validator per document ---------------------------------------------------
+
+
+def _finite_number(v: object) -> bool:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # an int beyond the range of a float
+        return False
+
+
+def _count(v: object, lo: int, hi: int) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
+
+
+def _numbers(v: object, n: int) -> bool:
+    return isinstance(v, list) and len(v) == n and all(_finite_number(x) for x in v)
+
+
+def valid_object_id(object_id: object) -> bool:
+    """Whether ``object_id`` can name an object's folder: a plain name, no path."""
+    return isinstance(object_id, str) and _OBJECT_ID.fullmatch(object_id) is not None
+
+
+def read_manifest(path: str | Path, *, remedy: str = _MANIFEST_REMEDY) -> dict[str, Any]:
+    """The dataset manifest at ``path`` as ``sim-hw dataset`` writes it, or a
+    :class:`DatasetError` naming the file (``remedy`` is its hint)."""
+    doc = read_versioned_json(
+        path, version=FORMAT_VERSION, error=DatasetError, kind="dataset manifest", remedy=remedy
+    )
+
+    def bad(what: str) -> DatasetError:
+        return DatasetError(f"dataset manifest: {what}", subject=str(path), hint=remedy)
+
+    if not (isinstance(doc.get("set"), str) and doc["set"]):
+        raise bad("'set' is not a set name")
+    if not _count(doc.get("seed"), -(2**63), 2**63):
+        raise bad("'seed' is not an integer")
+    requested = doc.get("objects_requested")
+    if requested is not None and not _count(requested, 1, 2**63):
+        raise bad("'objects_requested' is neither null nor a positive integer")
+    for key in ("protocol", "robot"):
+        if not isinstance(doc.get(key), dict):
+            raise bad(f"'{key}' is not an object")
+    if not isinstance(doc["protocol"].get("physics", {}), dict):
+        raise bad("'protocol.physics' is not an object")
+    objects, failures = doc.get("objects"), doc.get("failures")
+    if not isinstance(objects, list) or not all(isinstance(o, dict) for o in objects):
+        raise bad("'objects' is not a list of objects")
+    if not isinstance(failures, list) or not all(isinstance(f, dict) for f in failures):
+        raise bad("'failures' is not a list of objects")
+    seen: set[str] = set()
+    for i, o in enumerate(objects):
+        oid = o.get("object_id")
+        if not valid_object_id(oid):
+            raise bad(f"objects[{i}].object_id {oid!r} is not a plain object id")
+        if oid in seen:
+            raise bad(f"object {oid} is listed twice")
+        if not isinstance(o.get("status"), str):
+            raise bad(f"objects[{i}].status is not text")
+        seen.add(oid)
+    return doc
+
+
+_GEOMETRY_FIELDS = {f.name for f in dataclasses.fields(RunGeometry)}
+_GEOMETRY_VECTORS = {
+    "object_orientation_xyzw": 4,
+    "object_position_m": 3,
+    "robot_xy_m": 2,
+    "face_normal_xy": 2,
+}
+_GEOMETRY_INDICES = {
+    "run_index": _MAX_RUNS - 1,
+    "down_face": len(DOWN_FACES) - 1,
+    "out_face": len(OUT_FACES) - 1,
+    "offset_index": _MAX_RUNS - 1,
+}
+
+
+def _geometry_problem(g: object) -> str | None:
+    """What is wrong with one run's start geometry as object.json records it, or None."""
+    if not isinstance(g, dict) or set(g) != _GEOMETRY_FIELDS:
+        return f"is not an object with the fields {sorted(_GEOMETRY_FIELDS)}"
+    for name, top in _GEOMETRY_INDICES.items():
+        if not _count(g[name], 0, top):
+            return f"{name} is not an index in 0..{top}"
+    for name, n in _GEOMETRY_VECTORS.items():
+        if not _numbers(g[name], n):
+            return f"{name} is not {n} finite numbers"
+    for name in _GEOMETRY_FIELDS - set(_GEOMETRY_INDICES) - set(_GEOMETRY_VECTORS):
+        if not _finite_number(g[name]):
+            return f"{name} is not a finite number"
+    return None
+
+
+def read_object_json(path: str | Path, object_id: str) -> dict[str, Any]:
+    """The record (``object.json``) of the finished object ``object_id`` as the writer
+    makes it, or a :class:`DatasetError` naming the file."""
+    remedy = (
+        f"delete {Path(path).parent} and run `sim-hw dataset` again on this folder with the "
+        "same parameters to redo the object"
+    )
+    doc = read_versioned_json(
+        path, version=FORMAT_VERSION, error=DatasetError, kind="object record", remedy=remedy
+    )
+
+    def bad(what: str) -> DatasetError:
+        return DatasetError(f"object record: {what}", subject=str(path), hint=remedy)
+
+    if doc.get("object_id") != object_id:
+        raise bad(f"object_id {doc.get('object_id')!r} is not its folder's, {object_id!r}")
+    spec = doc.get("spec")
+    if not isinstance(spec, dict):
+        raise bad("'spec' is not an object")
+    if not isinstance(spec.get("kind"), str):
+        raise bad("spec.kind is not text")
+    if not (_finite_number(spec.get("mass_kg")) and spec["mass_kg"] > 0):
+        raise bad("spec.mass_kg is not a positive number")
+    half = spec.get("bbox_half_extents_m")
+    if not (_numbers(half, 3) and all(h >= 0 for h in half)):
+        raise bad("spec.bbox_half_extents_m is not 3 non-negative numbers")
+    protocol = doc.get("protocol")
+    if not isinstance(protocol, dict):
+        raise bad("'protocol' is not an object")
+    if not _count(protocol.get("n_samples"), 1, _MAX_RUN_SAMPLES):
+        raise bad("protocol.n_samples is not a positive count")
+    for key in ("sample_period_s", "still_s"):
+        if not (_finite_number(protocol.get(key)) and protocol[key] >= 0):
+            raise bad(f"protocol.{key} is not a non-negative number")
+    if protocol["sample_period_s"] <= 0:
+        raise bad("protocol.sample_period_s is not positive")
+    geometry = doc.get("geometry")
+    if not isinstance(geometry, list) or not 1 <= len(geometry) <= _MAX_RUNS:
+        raise bad(f"'geometry' is not a list of 1 to {_MAX_RUNS} runs")
+    if len(geometry) * protocol["n_samples"] > _MAX_RUN_SAMPLES:
+        raise bad(f"{len(geometry)} runs of {protocol['n_samples']} samples: far too many")
+    for i, g in enumerate(geometry):
+        problem = _geometry_problem(g)
+        if problem:
+            raise bad(f"geometry[{i}] {problem}")
+    if not isinstance(doc.get("summary"), dict):
+        raise bad("'summary' is not an object")
+    return doc
+
+
+def read_samples(
+    path: str | Path, *, n_runs: int, n_samples: int, sample_period_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``samples, contact, time_s`` of one object's ``samples.npz``, of the shapes its
+    record gives (``n_runs`` runs of ``n_samples`` samples every ``sample_period_s``), or
+    a :class:`DatasetError` naming the file."""
+    remedy = (
+        f"delete {Path(path).parent} and run `sim-hw dataset` again on this folder with the "
+        "same parameters to redo the object"
+    )
+    arrays = read_npz(
+        path,
+        {
+            "samples": ArraySpec("f", (n_runs, n_samples, len(_BODIES), len(FIELDS)), True),
+            "contact": ArraySpec("b", (n_runs, n_samples)),
+            "time_s": ArraySpec("f", (n_samples,), True),
+        },
+        error=DatasetError,
+        kind="samples file",
+        remedy=remedy,
+    )
+    samples = arrays["samples"].astype(np.float64, copy=False)
+    time_s = arrays["time_s"].astype(np.float64, copy=False)
+    if np.abs(samples).max(initial=0.0) > _MAX_ABS_SAMPLE:
+        raise DatasetError(
+            f"samples file: a sample beyond ±{_MAX_ABS_SAMPLE:g} is not a logged state",
+            subject=str(path),
+            hint=remedy,
+        )
+    if not np.allclose(time_s, np.arange(n_samples) * sample_period_s, rtol=0.0, atol=1e-6):
+        raise DatasetError(
+            f"samples file: time_s is not every {sample_period_s:g} s from 0, as the record says",
+            subject=str(path),
+            hint=remedy,
+        )
+    return samples, arrays["contact"], time_s
+
+
 class Dataset:
     """A dataset folder opened for reading."""
 
@@ -235,17 +456,23 @@ class Dataset:
     @property
     def object_ids(self) -> list[str]:
         """Finished objects, in manifest order (objects that failed are absent)."""
-        ids = [o["object_id"] for o in self.manifest.get("objects", [])]
+        ids = [o["object_id"] for o in self.manifest["objects"]]
         return [i for i in ids if (self.root / OBJECTS_DIR / i / OBJECT_JSON).exists()]
 
     @property
     def failures(self) -> list[dict[str, Any]]:
-        return list(self.manifest.get("failures", []))
+        return list(self.manifest["failures"])
 
     def object_dir(self, object_id: str) -> Path:
         return self.root / OBJECTS_DIR / object_id
 
     def load(self, object_id: str) -> ObjectLog:
+        """The finished object's log, its record and samples validated
+        (:func:`read_object_json`, :func:`read_samples`)."""
+        if not valid_object_id(object_id):
+            raise DatasetError(
+                "not an object id", subject=repr(object_id), hint="use one of object_ids"
+            )
         d = self.object_dir(object_id)
         meta_path = d / OBJECT_JSON
         if not meta_path.exists():
@@ -254,9 +481,14 @@ class Dataset:
                 subject=str(meta_path),
                 hint="run `sim-hw dataset` again on this folder to finish it",
             )
-        meta = json.loads(meta_path.read_text())
-        with np.load(d / SAMPLES_NPZ) as z:
-            samples, contact, time_s = z["samples"], z["contact"], z["time_s"]
+        meta = read_object_json(meta_path, object_id)
+        protocol = meta["protocol"]
+        samples, contact, time_s = read_samples(
+            d / SAMPLES_NPZ,
+            n_runs=len(meta["geometry"]),
+            n_samples=protocol["n_samples"],
+            sample_period_s=protocol["sample_period_s"],
+        )
         geometry = [
             RunGeometry(**{k: tuple(v) if isinstance(v, list) else v for k, v in g.items()})
             for g in meta["geometry"]
@@ -269,6 +501,7 @@ class Dataset:
             samples=samples,
             contact=contact,
             summary=meta["summary"],
+            still_s=float(protocol["still_s"]),
         )
 
     def __iter__(self) -> Iterator[ObjectLog]:
@@ -282,11 +515,4 @@ class Dataset:
 def open_dataset(path: str | Path) -> Dataset:
     """Open a dataset folder written by ``sim-hw dataset``; checks its format version."""
     root = Path(path)
-    manifest = read_versioned_json(
-        root / MANIFEST,
-        version=FORMAT_VERSION,
-        error=DatasetError,
-        kind="dataset manifest",
-        remedy="generate the dataset with this version: sim-hw dataset --set SET --out DIR",
-    )
-    return Dataset(root, manifest)
+    return Dataset(root, read_manifest(root / MANIFEST))

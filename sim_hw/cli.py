@@ -250,12 +250,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         metavar="N",
-        help="number of objects (default: the whole set)",
+        help="number of objects, at most 100000 (default: the whole set)",
     )
     ds.add_argument(
         "--workers", type=int, default=1, metavar="N", help="worker processes (default 1)"
     )
-    ds.add_argument("--seed", type=int, default=0, help="catalogue seed (default 0)")
+    ds.add_argument("--seed", type=int, default=0, help="catalogue seed, 0 or more (default 0)")
     ds.add_argument(
         "--start-gap-m",
         type=float,

@@ -34,6 +34,7 @@ LAYERS: dict[str, int] = {
     "geometry": 0,
     "paths": 0,
     "manifest": 0,
+    "npz": 0,
     "console": 0,
     # 1: the robot, the physics, the objects; the wire and the recordings
     "epuck": 1,

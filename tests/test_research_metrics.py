@@ -366,9 +366,10 @@ def _case(tsne_complex_shift: float, sammon_seconds: float, pq_shift: float):
 def test_verdicts_follow_the_numbers_not_a_script():
     agree = {f.key: f.verdict for f in findings(_case(1.0, 1.0, 0.0))}
     assert agree == dict.fromkeys(["lowest", "tsne", "worst", "views", "speed"], "agrees")
-    # t-SNE as good on complex objects as on primitives; Sammon only 10× PCA's time;
-    # every pq error shifted far above pe's.
-    flipped = {f.key: f.verdict for f in findings(_case(0.0, 0.1, 3.0))}
+    # t-SNE a little better on complex objects than on primitives (exactly as good would
+    # be a tie: inconclusive); Sammon only 10× PCA's time; every pq error shifted far
+    # above pe's.
+    flipped = {f.key: f.verdict for f in findings(_case(-0.005, 0.1, 3.0))}
     assert flipped["tsne"] == "disagrees"
     assert flipped["speed"] == "disagrees"
     assert flipped["views"] == "disagrees"
@@ -400,3 +401,41 @@ def test_dropping_objects_does_not_win_the_ranking(per_object_recorded):
     lowest = findings(EvaluationResults((ds,)))[0]
     assert "primitive: PCA 1.0, Sammon 2.0, Isomap 3.0" in lowest.ours
     assert lowest.verdict == "agrees"
+
+
+TIED_TECHNIQUES = ("pca", "sammon", "isomap", "kernel_pca", "sne", "symsne", "tsne")
+
+
+def test_a_comparison_in_which_every_technique_ties_is_inconclusive_not_a_verdict():
+    # Six objects and k = 5: every embedding has the same neighbours, so every technique
+    # has the same per-object errors, at their lower bounds. Nothing can agree or disagree.
+    errs = {
+        (ds, t, v): [1.0] * 6
+        for ds in ("primitive", "complex", "combined")
+        for t in TIED_TECHNIQUES
+        for v in ("pe", "pq")
+    }
+    found = {f.key: f for f in findings(_handmade(errs, {"pca": 0.01, "sammon": 1.0}))}
+    for key in ("lowest", "tsne", "worst", "views"):
+        assert found[key].verdict == "inconclusive", (key, found[key].ours)
+    assert "tied" in found["lowest"].ours and "tie" in found["tsne"].ours
+    assert "ties" in found["views"].ours
+    assert found["speed"].verdict == "agrees"  # timings are not tied: 100× is a verdict
+
+
+def test_a_tie_in_one_dataset_is_inconclusive_and_a_clear_contradiction_outweighs_it():
+    def ranks(**per_dataset: dict[str, float]):
+        errs = {
+            (ds, t, v): [e] * 6
+            for ds, by_technique in per_dataset.items()
+            for t, e in by_technique.items()
+            for v in ("pe", "pq")
+        }
+        return {f.key: f.verdict for f in findings(_handmade(errs, {}))}
+
+    best = {"pca": 1.0, "sammon": 1.1, "isomap": 2.0}
+    tied = {"pca": 1.0, "sammon": 2.0, "isomap": 2.0}  # Sammon ties Isomap for second
+    beaten = {"pca": 1.0, "sammon": 3.0, "isomap": 2.0}
+    assert ranks(primitive=best, complex=best)["lowest"] == "agrees"
+    assert ranks(primitive=best, complex=tied)["lowest"] == "inconclusive"
+    assert ranks(primitive=beaten, complex=tied)["lowest"] == "disagrees"

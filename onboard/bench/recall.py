@@ -1,7 +1,7 @@
 """``onboard bench recall``: recall query latency, novel-object RRVs, comparison wall time.
 
-1. **Query latency** over a memory of ``--memory`` objects (default 10 000, seeded
-   random RRVs of the shipped model's dimension): :meth:`RecallModel.recall` (numpy,
+1. **Query latency** over a memory of ``--memory`` objects (seeded random RRVs of
+   the shipped model's dimension): :meth:`RecallModel.recall` (numpy,
    exact) against scikit-learn's ``NearestNeighbors`` (exact, ``algorithm="auto"``)
    fitted on the same memory, one query at a time as the daemon asks, alternating in
    the same process; both must return the same neighbours. Medians per query.
@@ -24,9 +24,13 @@ from typing import Any
 
 import numpy as np
 
-from onboard.bench import add_parser
+from onboard.bench import add_parser, check_count, check_seed
 
 __all__ = ["register", "run"]
+
+NEIGHBOURS = 5  # recalled per query
+# A memory of only NEIGHBOURS objects would return all of them to every query.
+MIN_MEMORY = 2 * NEIGHBOURS
 
 
 def _latency(model, n_memory: int, n_queries: int, seed: int) -> dict[str, Any]:
@@ -50,15 +54,15 @@ def _latency(model, n_memory: int, n_queries: int, seed: int) -> dict[str, Any]:
         time_points_s=model.time_points_s,
         similarity_scale=model.similarity_scale,
     )
-    big.recall(memory[0], k=5)  # warm the cached norms
-    nn = NearestNeighbors(n_neighbors=5).fit(memory)
+    big.recall(memory[0], k=NEIGHBOURS)  # warm the cached norms
+    nn = NearestNeighbors(n_neighbors=NEIGHBOURS).fit(memory)
     queries = rng.normal(size=(n_queries, d)) * spread
     ours, theirs, agree = [], [], 0
     for q in queries:
         t0 = time.perf_counter()
-        r = big.recall(q, k=5)
+        r = big.recall(q, k=NEIGHBOURS)
         t1 = time.perf_counter()
-        _, idx = nn.kneighbors(q[None, :], n_neighbors=5)
+        _, idx = nn.kneighbors(q[None, :], n_neighbors=NEIGHBOURS)
         t2 = time.perf_counter()
         ours.append(t1 - t0)
         theirs.append(t2 - t1)
@@ -111,12 +115,12 @@ def _novel(model, n_novel: int, seed: int, bar) -> dict[str, Any]:
     return {"objects": rows, "summary": summary}
 
 
-def _comparison(data_dirs: list[str], seed: int) -> list[dict[str, Any]]:
-    from onboard.research.evaluate import evaluate_sets, load_sets
+def _comparison(data: list[tuple[str, list]], seed: int) -> list[dict[str, Any]]:
+    """Time the comparison on each (folder, its sets from ``load_sets``)."""
+    from onboard.research.evaluate import evaluate_sets
 
     out = []
-    for d in data_dirs:
-        sets = load_sets([d], combine=False)
+    for d, sets in data:
         t0 = time.perf_counter()
         evaluate_sets(sets, seed=seed, progress=True)
         out.append({"data": d, "wall_s": round(time.perf_counter() - t0, 2)})
@@ -127,13 +131,19 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from onboard.console import emit_json
-    from onboard.errors import ConfigError
     from onboard.recall.model import load_model
 
-    if args.memory < 10 or args.queries < 1 or args.novel < 0:
-        raise ConfigError(
-            "--memory ≥ 10, --queries ≥ 1, --novel ≥ 0", subject="bench recall arguments"
-        )
+    check_count(args.memory, "--memory", minimum=MIN_MEMORY, hint="objects in the recall memory")
+    check_count(args.queries, "--queries", hint="recall queries timed, 1 or more")
+    check_count(args.novel, "--novel", minimum=0, hint="0 skips the novel-object part")
+    check_seed(args.seed)
+    # Every --data folder is read (and refused, naming the file) before the latency run,
+    # not after it.
+    data = []
+    if args.data:
+        from onboard.research.evaluate import load_sets
+
+        data = [(d, load_sets([d], combine=False)) for d in args.data]
     model = load_model(args.model)
     doc: dict[str, Any] = {"benchmark": "recall", "model": str(args.model)}
     print("query latency ...", file=sys.stderr)
@@ -141,8 +151,8 @@ def run(args: argparse.Namespace) -> int:
     bar = tqdm(total=3 * args.novel, desc="novel objects", file=sys.stderr)
     doc["novel"] = _novel(model, args.novel, args.seed, bar)
     bar.close()
-    if args.data:
-        doc["comparison"] = _comparison(args.data, args.seed)
+    if data:
+        doc["comparison"] = _comparison(data, args.seed)
     if args.json:
         emit_json(doc)
     else:
@@ -171,9 +181,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog="example: onboard bench recall --model models --novel 3 --json",
     )
     p.add_argument("--model", default=str(models_dir()), help="model folder (default %(default)s)")
-    p.add_argument("--memory", type=int, default=10_000, help="memory size (default 10000)")
-    p.add_argument("--queries", type=int, default=2000, help="queries (default 2000)")
-    p.add_argument("--novel", type=int, default=3, help="novel objects to probe (default 3)")
+    p.add_argument("--memory", type=int, default=10_000, help="memory size (default %(default)s)")
+    p.add_argument("--queries", type=int, default=2000, help="queries (default %(default)s)")
+    p.add_argument(
+        "--novel", type=int, default=3, help="novel objects to probe (default %(default)s)"
+    )
     p.add_argument(
         "--data",
         action="append",
@@ -181,6 +193,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="DIR",
         help="time the full comparison on this dataset (repeatable)",
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of memory and queries (default %(default)s)"
+    )
     p.add_argument("--json", action="store_true", help="one JSON document on stdout")
     p.set_defaults(func=run)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,13 +19,44 @@ from typing import Any
 
 import numpy as np
 
-from onboard.dataset import Dataset, ObjectLog, open_dataset
-from onboard.errors import ConfigError
-from onboard.recall.metric import pairwise_distances, recall_error
-from onboard.recall.model import RecallModel, fit_pca
+from onboard.dataset import OBJECTS_DIR, Dataset, ObjectLog, open_dataset
+from onboard.errors import ConfigError, OutputError
+from onboard.recall.metric import K_NEIGHBOURS, pairwise_distances, recall_error
+from onboard.recall.model import RecallModel, RecallModelError, fit_pca
 from onboard.recall.views import TIME_POINTS_S, VIEWS, observation_matrix
 
-__all__ = ["dataset_fingerprint", "fit_model", "load_logs"]
+__all__ = ["check_output_dir", "dataset_fingerprint", "fit_model", "load_logs"]
+
+
+def check_output_dir(
+    out_dir: str | Path, *, flag: str, what: str, inputs: Sequence[str | Path] = ()
+) -> None:
+    """Refuse, before any work, an output folder that cannot be written or that would
+    write into an input: a file, a place without write access, one of ``inputs`` (the
+    dataset folders), or any dataset folder (a model's manifest.json would replace the
+    dataset's). Nothing is created here."""
+    out = Path(out_dir)
+    subject = f"{flag} {out}"
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"is a file; the {what} is a folder", subject=subject)
+    resolved = out.resolve()
+    into_input = any(Path(d).resolve() == resolved for d in inputs)
+    if into_input or (out / OBJECTS_DIR).is_dir():
+        what_it_is = "is also a --data folder" if into_input else "holds a dataset"
+        raise OutputError(
+            f"{what_it_is}; the {what} would be written among its files",
+            subject=subject,
+            hint=f"write the {what} to a folder of its own",
+        )
+    existing = out
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OutputError(f"{existing} is a file, not a folder", subject=subject)
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise OutputError(
+            f"cannot write into {existing}", subject=subject, hint="choose a writable folder"
+        )
 
 
 def load_logs(data_dirs: Sequence[str | Path]) -> tuple[list[ObjectLog], list[Dataset]]:
@@ -37,11 +69,15 @@ def load_logs(data_dirs: Sequence[str | Path]) -> tuple[list[ObjectLog], list[Da
             if oid not in seen:
                 seen.add(oid)
                 logs.append(ds.load(oid))
-    if len(logs) < 2:
+    # The model card measures the recall error E over the memory's k nearest neighbours:
+    # it needs more objects than k, and finds that out only after the fit.
+    fewest = K_NEIGHBOURS + 1
+    if len(logs) < fewest:
         raise ConfigError(
-            f"{len(logs)} finished objects in {', '.join(map(str, data_dirs))}",
-            subject="data",
-            hint="generate datasets with `sim-hw dataset` first (at least 2 objects)",
+            f"{len(logs)} finished objects; a model needs at least {fewest} (its card "
+            f"measures recall over k = {K_NEIGHBOURS} neighbours)",
+            subject=", ".join(map(str, data_dirs)),
+            hint=f"generate at least {fewest} objects with `sim-hw dataset` first",
         )
     return logs, datasets
 
@@ -69,45 +105,73 @@ def fit_model(
     n_components: int | None = None,
     command: str = "",
 ) -> tuple[RecallModel, dict[str, Any]]:
-    """Fit, save and describe the model; returns it and the measurements of the card."""
+    """Fit, save and describe the model; returns it and the measurements of the card.
+
+    Every input is checked before the fit and nothing is written unless it succeeds:
+    the options, the output folder (:func:`check_output_dir`), every dataset folder."""
     if view not in VIEWS:
-        raise ConfigError(f"unknown view {view!r}", subject="view", hint=", ".join(VIEWS))
-    if not 0.0 < variance <= 1.0:
-        raise ConfigError(f"variance {variance}", subject="variance", hint="in (0, 1]")
+        raise ConfigError(f"unknown view {view!r}", subject="--view", hint=", ".join(VIEWS))
+    if not 0.0 < variance <= 1.0:  # also refuses nan
+        raise ConfigError(f"{variance:g}", subject="--variance", hint="give a fraction in (0, 1]")
+    if n_components is not None and n_components < 1:
+        raise ConfigError(
+            f"{n_components} components", subject="--components", hint="give 1 or more"
+        )
+    check_output_dir(out_dir, flag="--out", what="model", inputs=data_dirs)
     logs, datasets = load_logs(data_dirs)
     ids = [log.object_id for log in logs]
     t0 = time.perf_counter()
     x = observation_matrix(logs, view, time_points_s=TIME_POINTS_S)
+    most = min(x.shape)  # the number of principal axes of n objects in D features
+    if n_components is not None and n_components > most:
+        raise ConfigError(
+            f"{n_components} components, but {x.shape[0]} objects of {x.shape[1]} features "
+            f"have {most} principal axes",
+            subject="--components",
+            hint=f"give 1 to {most}, or leave it out to choose by --variance",
+        )
     fingerprint = dataset_fingerprint(logs)
-    protocol = datasets[0].manifest.get("protocol", {})
-    model = fit_pca(
-        x,
-        ids,
-        view=view,
-        time_points_s=TIME_POINTS_S,
-        n_components=n_components,
-        variance=variance,
-        meta={
-            "dataset_fingerprint": fingerprint,
-            "datasets": [
-                {
-                    "path": str(d.root),
-                    "set": d.manifest.get("set"),
-                    "seed": d.manifest.get("seed"),
-                    "objects": d.manifest.get("objects_requested"),
-                }
-                for d in datasets
-            ],
-            "protocol": protocol,
-            "command": command,
-        },
-    )
+    protocol = datasets[0].manifest["protocol"]
+    try:
+        model = fit_pca(
+            x,
+            ids,
+            view=view,
+            time_points_s=TIME_POINTS_S,
+            n_components=n_components,
+            variance=variance,
+            meta=_meta(fingerprint, datasets, protocol, command),
+        )
+    except RecallModelError as exc:
+        raise RecallModelError(
+            exc.what, subject=", ".join(map(str, data_dirs)), hint=exc.hint
+        ) from None
     fit_s = time.perf_counter() - t0
     out = model.save(out_dir)
     card = _measure(model, x)
     card["fit_s"] = round(fit_s, 3)
     _write_card(out, model, card, logs)
     return model, card
+
+
+def _meta(
+    fingerprint: str, datasets: Sequence[Dataset], protocol: dict[str, Any], command: str
+) -> dict[str, Any]:
+    """What the manifest records of where the model came from."""
+    return {
+        "dataset_fingerprint": fingerprint,
+        "datasets": [
+            {
+                "path": str(d.root),
+                "set": d.manifest["set"],
+                "seed": d.manifest["seed"],
+                "objects": d.manifest.get("objects_requested"),
+            }
+            for d in datasets
+        ],
+        "protocol": protocol,
+        "command": command,
+    }
 
 
 def _measure(model: RecallModel, x: np.ndarray) -> dict[str, Any]:
@@ -174,8 +238,9 @@ chapter 4). Built by `onboard recall fit`; every number here is measured by it.
 ```sh
 """
         + "".join(
-            f"sim-hw dataset --set {d['set']} --objects {d['objects']} --seed {d['seed']} "
-            f"--no-csv --no-mcap --workers 2 --out {d['path']}\n"
+            f"sim-hw dataset --set {d['set']} "
+            + (f"--objects {d['objects']} " if d["objects"] is not None else "")
+            + f"--seed {d['seed']} --no-csv --no-mcap --workers 2 --out {d['path']}\n"
             for d in model.meta["datasets"]
         )
         + f"""{model.meta.get("command") or "onboard recall fit"}

@@ -12,15 +12,20 @@ The daemon loads a model folder (``models/`` in the repository)::
     README.md            the model card
 
 Loading checks everything a corrupt or mismatched folder could get wrong and names the
-file: a missing file, another format version, a checksum mismatch, arrays whose shapes
-disagree with the manifest or each other. Recall is exact k-nearest-neighbour search
-over the memory with a similarity in [0, 1] (:meth:`RecallModel.similarity`).
+file: a missing file, another format version, a manifest field of the wrong type, a
+checksum mismatch, an npz that is not one (:mod:`onboard.npz`), arrays whose dtypes or
+shapes disagree with the manifest or each other, non-finite values, repeated ids.
+Recall is exact k-nearest-neighbour search over the memory with a similarity in [0, 1]
+(:meth:`RecallModel.similarity`).
 """
 
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
+import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,6 +34,7 @@ import numpy as np
 
 from onboard.errors import OnboardError
 from onboard.manifest import read_versioned_json
+from onboard.npz import ArraySpec, read_npz
 
 __all__ = [
     "MODEL_FORMAT_VERSION",
@@ -37,6 +43,7 @@ __all__ = [
     "Recalled",
     "fit_pca",
     "load_model",
+    "read_model_manifest",
 ]
 
 MODEL_FORMAT_VERSION = 1
@@ -188,7 +195,8 @@ def fit_pca(
     By default the observations are only centred, as in the thesis' comparison, so the
     basis is the PCA whose recall error the report measures; ``standardise`` divides
     each feature by its standard deviation first. The dimension is ``n_components`` if
-    given, else the smallest d whose components explain ``variance`` of the total.
+    given (1 to min(n, D); another is refused, never replaced), else the smallest d whose
+    components explain ``variance`` of the total.
     """
     x = np.asarray(observations, dtype=float)
     n = x.shape[0]
@@ -201,15 +209,37 @@ def fit_pca(
     scale = x.std(axis=0) if standardise else np.ones_like(mean)
     scale = np.where(scale > 1e-12, scale, 1.0)
     z = (x - mean) / scale
-    _, sv, vt = np.linalg.svd(z, full_matrices=False)
+    if not np.isfinite(z).all():
+        raise RecallModelError(
+            "observations hold non-finite values", subject="observations", hint="check the data"
+        )
+    try:
+        _, sv, vt = np.linalg.svd(z, full_matrices=False)
+    except np.linalg.LinAlgError as exc:
+        raise RecallModelError(
+            f"the PCA did not converge ({exc})", subject="observations", hint="check the data"
+        ) from None
     ev = sv**2 / (n - 1)
+    if not ev.sum() > 0:
+        raise RecallModelError(
+            "every object has the same observation vector: there is nothing to fit",
+            subject="observations",
+            hint="fit on objects whose logs differ",
+        )
     # Deterministic signs: the largest-magnitude entry of each component is positive.
     signs = np.sign(vt[np.arange(len(vt)), np.argmax(np.abs(vt), axis=1)])
     vt = vt * signs[:, None]
     if n_components is None:
         frac = np.cumsum(ev) / ev.sum()
-        n_components = int(np.searchsorted(frac, variance) + 1)
-    d = max(1, min(n_components, len(ev)))
+        n_components = min(int(np.searchsorted(frac, variance) + 1), len(ev))
+    elif not 1 <= n_components <= len(ev):  # never a silent other dimension
+        raise RecallModelError(
+            f"{n_components} components asked for, {n} objects of {x.shape[1]} features "
+            f"give 1 to {len(ev)}",
+            subject="n_components",
+            hint=f"ask for 1 to {len(ev)} components",
+        )
+    d = n_components
     comps = vt[:d]
     rrvs = z @ comps.T
     # Similarity scale: the median distance from each object to its nearest neighbour.
@@ -236,69 +266,166 @@ def fit_pca(
     )
 
 
-def load_model(model_dir: str | Path) -> RecallModel:
-    """Load and verify a model folder; any problem is a RecallModelError naming the file."""
-    root = Path(model_dir)
-    manifest = read_versioned_json(
-        root / MANIFEST,
+_KNOWN_KEYS = {
+    "format_version",
+    "view",
+    "time_points_s",
+    "n_features",
+    "n_components",
+    "n_objects",
+    "similarity_scale",
+    "files",
+}
+# Entries of one array, far beyond any model (the shipped one: 8400 features, 37
+# components, 120 objects): a damaged manifest cannot ask for more than 800 MB.
+_MAX_ENTRIES = 100_000_000
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+
+
+def _finite_number(v: object) -> bool:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # an int beyond the range of a float
+        return False
+
+
+def _count(v: object, lo: int, hi: int) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
+
+
+def read_model_manifest(path: str | Path) -> dict[str, Any]:
+    """The model manifest at ``path`` as :meth:`RecallModel.save` writes it, or a
+    :class:`RecallModelError` naming the file."""
+    from onboard.recall.views import VIEWS
+
+    remedy = "build the model with this version: onboard recall fit --data DIR --out DIR"
+    doc = read_versioned_json(
+        path,
         version=MODEL_FORMAT_VERSION,
         error=RecallModelError,
         kind="model manifest",
-        remedy="build the model with this version: onboard recall fit --data DIR --out DIR",
+        remedy=remedy,
     )
-    files = manifest.get("files", {})
+
+    def bad(what: str) -> RecallModelError:
+        return RecallModelError(f"model manifest: {what}", subject=str(path), hint=remedy)
+
+    if doc.get("view") not in VIEWS:
+        raise bad(f"view {doc.get('view')!r} is not one of {', '.join(VIEWS)}")
+    times = doc.get("time_points_s")
+    if not (
+        isinstance(times, list)
+        and times
+        and all(_finite_number(t) for t in times)
+        and all(a < b for a, b in itertools.pairwise(times))
+    ):
+        raise bad("time_points_s is not a list of increasing times")
+    if not _count(doc.get("n_features"), 1, _MAX_ENTRIES):
+        raise bad("n_features is not a positive count")
+    if not _count(doc.get("n_components"), 1, doc["n_features"]):
+        raise bad("n_components is not a count from 1 to n_features")
+    if not _count(doc.get("n_objects"), 1, _MAX_ENTRIES):
+        raise bad("n_objects is not a positive count")
+    d = doc["n_components"]
+    if d * doc["n_features"] > _MAX_ENTRIES or d * doc["n_objects"] > _MAX_ENTRIES:
+        raise bad("the dimensions give arrays far larger than any model's")
+    if not (_finite_number(doc.get("similarity_scale")) and doc["similarity_scale"] > 0):
+        raise bad("similarity_scale is not a positive number")
+    files = doc.get("files")
+    if not isinstance(files, dict) or not all(
+        isinstance(files.get(name), str) and _SHA256.fullmatch(files[name]) for name in _FILES
+    ):
+        raise bad(f"files does not give the sha256 of {' and '.join(_FILES)}")
+    return doc
+
+
+def _file_sha256(path: Path) -> str:
+    """sha256 of a file read in chunks (a model file is not held twice in memory)."""
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def load_model(model_dir: str | Path) -> RecallModel:
+    """Load and verify a model folder; any problem is a RecallModelError naming the file.
+
+    The manifest (:func:`read_model_manifest`), each file's checksum, then the arrays:
+    of the dtypes and shapes the manifest gives, finite, positive scales, distinct
+    object ids."""
+    root = Path(model_dir)
+    manifest = read_model_manifest(root / MANIFEST)
+    rebuild = "the files come from different models; rebuild with onboard recall fit"
     for name in _FILES:
         path = root / name
         if not path.exists():
             raise RecallModelError(
                 "missing model file", subject=str(path), hint="rebuild with onboard recall fit"
             )
-        if files.get(name) != _sha256(path):
+        try:
+            digest = _file_sha256(path) if path.is_file() else None
+        except OSError as exc:
+            raise RecallModelError(
+                f"model file cannot be read ({exc.strerror or type(exc).__name__})",
+                subject=str(path),
+                hint="restore the file or rebuild the model with onboard recall fit",
+            ) from None
+        if digest is None:
+            raise RecallModelError(
+                "model file is not a regular file",
+                subject=str(path),
+                hint="restore the file or rebuild the model with onboard recall fit",
+            )
+        if manifest["files"][name] != digest:
             raise RecallModelError(
                 "checksum does not match the manifest (file changed or corrupt)",
                 subject=str(path),
                 hint="restore the file or rebuild the model with onboard recall fit",
             )
-    with np.load(root / BASIS) as b:
-        mean, scale = b["mean"], b["scale"]
-        comps, ev = b["components"], b["explained_variance"]
-    with np.load(root / MEMORY) as m:
-        ids = [str(s) for s in m["object_ids"]]
-        rrvs = m["rrvs"]
-    d, dd = manifest.get("n_components"), manifest.get("n_features")
-    problems = []
-    if mean.shape != (dd,) or scale.shape != (dd,):
-        problems.append((BASIS, f"mean/scale have shape {mean.shape}, manifest says ({dd},)"))
-    if comps.shape != (d, dd) or ev.shape != (d,):
-        problems.append((BASIS, f"components have shape {comps.shape}, manifest says ({d}, {dd})"))
-    if rrvs.shape != (len(ids), d):
-        problems.append((MEMORY, f"rrvs have shape {rrvs.shape}, expected ({len(ids)}, {d})"))
-    if problems:
-        name, what = problems[0]
+    d, dd, n = manifest["n_components"], manifest["n_features"], manifest["n_objects"]
+    basis = read_npz(
+        root / BASIS,
+        {
+            "mean": ArraySpec("f", (dd,), finite=True),
+            "scale": ArraySpec("f", (dd,), finite=True),
+            "components": ArraySpec("f", (d, dd), finite=True),
+            "explained_variance": ArraySpec("f", (d,), finite=True),
+        },
+        error=RecallModelError,
+        kind="model basis",
+        remedy=rebuild,
+    )
+    memory = read_npz(
+        root / MEMORY,
+        {"object_ids": ArraySpec("U", (n,)), "rrvs": ArraySpec("f", (n, d), finite=True)},
+        error=RecallModelError,
+        kind="object memory",
+        remedy=rebuild,
+    )
+    if not (basis["scale"] > 0).all():
         raise RecallModelError(
-            f"dimension mismatch: {what}",
-            subject=str(root / name),
-            hint="the files come from different models; rebuild with onboard recall fit",
+            "model basis: a feature scale is not positive", subject=str(root / BASIS), hint=rebuild
         )
-    known = {
-        "format_version",
-        "view",
-        "time_points_s",
-        "n_features",
-        "n_components",
-        "n_objects",
-        "similarity_scale",
-        "files",
-    }
+    ids = [str(s) for s in memory["object_ids"]]
+    if len(set(ids)) != len(ids) or not all(ids):
+        raise RecallModelError(
+            "object memory: the object ids are not distinct names",
+            subject=str(root / MEMORY),
+            hint=rebuild,
+        )
+    as_float = {k: v.astype(np.float64, copy=False) for k, v in basis.items()}
     return RecallModel(
-        mean=mean,
-        scale=scale,
-        components=comps,
-        explained_variance=ev,
+        mean=as_float["mean"],
+        scale=as_float["scale"],
+        components=as_float["components"],
+        explained_variance=as_float["explained_variance"],
         object_ids=ids,
-        rrvs=rrvs,
+        rrvs=memory["rrvs"].astype(np.float64, copy=False),
         view=manifest["view"],
-        time_points_s=tuple(manifest["time_points_s"]),
+        time_points_s=tuple(float(t) for t in manifest["time_points_s"]),
         similarity_scale=float(manifest["similarity_scale"]),
-        meta={k: v for k, v in manifest.items() if k not in known},
+        meta={k: v for k, v in manifest.items() if k not in _KNOWN_KEYS},
     )

@@ -10,6 +10,10 @@ Datasets are dataset folders. When both a primitive and a complex folder are giv
 no combined one, the combined set is formed as their union (the catalogue gives an
 object the same id in every set, so this is the set ``--set combined`` would generate,
 without simulating the objects twice).
+
+Everything the run needs is checked before the first embedding: the views and
+techniques (an unknown one is refused, not reported as failed), the seed, the
+discussion file (read then), the report folder, every dataset folder and object.
 """
 
 from __future__ import annotations
@@ -28,7 +32,54 @@ from onboard.errors import ConfigError
 from onboard.recall.metric import pairwise_distances, recall_error
 from onboard.recall.views import VIEWS, observation_matrix
 
-__all__ = ["evaluate_sets", "load_sets", "run_evaluate"]
+__all__ = ["check_choices", "evaluate_sets", "load_sets", "run_evaluate"]
+
+
+def check_choices(
+    given: Sequence[str], known: Sequence[str], *, flag: str, what: str
+) -> tuple[str, ...]:
+    """``given`` if it names each of ``known`` at most once and nothing else, or a
+    ConfigError naming ``flag`` (an unknown name would only fail later, in every entry)."""
+    unknown = [g for g in given if g not in known]
+    if unknown or not given:
+        raise ConfigError(
+            f"unknown {what} {', '.join(map(repr, unknown))}" if unknown else f"no {what}s",
+            subject=flag,
+            hint=f"choose from {','.join(known)}",
+        )
+    repeated = sorted({g for g in given if list(given).count(g) > 1})
+    if repeated:
+        raise ConfigError(
+            f"{what} {', '.join(repeated)} given twice", subject=flag, hint="name each once"
+        )
+    return tuple(given)
+
+
+def _check_research_extra() -> None:
+    for module in ("sklearn", "scipy", "matplotlib"):
+        try:
+            __import__(module)
+        except ImportError:
+            raise ConfigError(
+                f"the comparison needs {module}, which is not installed",
+                subject="recall evaluate",
+                hint="pip install 'onboard[research]'",
+            ) from None
+
+
+def _read_discussion(path: str | Path) -> str:
+    """The discussion's text, read before the evaluation so that a bad path fails now."""
+    p = Path(path)
+    hint = "give a readable UTF-8 markdown file to --discussion"
+    if not p.is_file():
+        what = "no such file" if not p.exists() else "not a regular file"
+        raise ConfigError(what, subject=str(p), hint=hint)
+    try:
+        return p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(
+            f"cannot be read ({type(exc).__name__})", subject=str(p), hint=hint
+        ) from None
 
 
 class _Set:
@@ -137,7 +188,13 @@ def evaluate_sets(
     from onboard.research.results import DatasetResult, EvaluationResults
     from onboard.research.techniques import TECHNIQUES
 
-    techs = tuple(techniques or TECHNIQUES)
+    views = check_choices(views, VIEWS, flag="--views", what="view")
+    techs = check_choices(
+        TECHNIQUES if techniques is None else techniques,
+        TECHNIQUES,
+        flag="--techniques",
+        what="technique",
+    )
     bar = None
     if progress:
         from tqdm import tqdm
@@ -195,13 +252,23 @@ def run_evaluate(
     progress: bool = True,
     command: str = "",
 ) -> dict[str, Any]:
-    from onboard.research.report import write_report
+    from onboard.recall.fit import check_output_dir
 
+    _check_research_extra()
+    from onboard.research.report import write_report
+    from onboard.research.techniques import TECHNIQUES
+
+    views = check_choices(views, VIEWS, flag="--views", what="view")
+    if techniques is not None:
+        techniques = check_choices(techniques, TECHNIQUES, flag="--techniques", what="technique")
+    if seed < 0:  # numpy's generators take none: every technique would fail on it
+        raise ConfigError(f"{seed}", subject="--seed", hint="give a seed of 0 or more")
+    discussion = _read_discussion(discussion_file) if discussion_file is not None else ""
+    check_output_dir(out_dir, flag="--out", what="report", inputs=data_dirs)
     sets = load_sets(data_dirs)
     results = evaluate_sets(
         sets, views=views, techniques=techniques, seed=seed, progress=progress, command=command
     )
-    discussion = Path(discussion_file).read_text() if discussion_file else ""
     md = write_report(results, Path(out_dir), discussion=discussion, command=command)
     summary = {
         "report": str(md),

@@ -108,7 +108,11 @@ def report_markdown(
         "(3) Kernel PCA, SNE and SymSNE hold the three worst mean ranks in every dataset. "
         "(4) Every pair of views of PCA on the combined set differs by at most a small "
         f"A-test effect. (5) Sammon takes ≥ {SAMMON_OVER_PCA_MIN:.0f}× PCA's time in every "
-        'dataset. "cannot tell": the run lacks what the claim is about.',
+        'dataset. "cannot tell": the run lacks what the claim is about. "inconclusive": '
+        "the numbers tie where the claim needs a difference (equal mean ranks across the "
+        "boundary, equal excesses, one error for every object and view), as they do when "
+        "the metric cannot separate the embeddings (with 6 objects every one has the same "
+        "5 neighbours); one dataset that disagrees outweighs a tie.",
         "",
         "### Why we think they disagree",
         "",

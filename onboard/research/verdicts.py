@@ -17,7 +17,13 @@ over that technique is larger on the complex set; (3) when Kernel PCA, SNE and S
 hold the three worst mean ranks in every dataset; (4) when every pair of views of PCA
 on the combined set differs by at most a small A-test effect; (5) when Sammon takes
 ≥ 10^1.5 ≈ 32 times PCA's time (two orders of magnitude, rounded) in every dataset.
-A verdict is "cannot tell" when the run lacks a technique or dataset the claim is about.
+A verdict is "cannot tell" when the run lacks a technique or dataset the claim is about,
+and "inconclusive" when the numbers tie where the claim needs a difference: mean ranks
+equal across the boundary between the group and the rest (1, 3), t-SNE's excess equal
+on both sets (2), one error for every object in every view (4). Ties are what a metric
+that cannot separate gives (on 6 objects every embedding has the same 5 neighbours, so
+every technique has the same E): they support neither "agrees" nor "disagrees". Over
+datasets, one that disagrees makes the verdict "disagrees", else one tie "inconclusive".
 """
 
 from __future__ import annotations
@@ -75,7 +81,16 @@ SMALL_EFFECT = 0.14
 SAMMON_OVER_PCA_MIN = 10**1.5
 """Sammon's time over PCA's for "approximately 2 orders of magnitude", rounded."""
 
-Verdict = Literal["agrees", "disagrees", "cannot tell"]
+Verdict = Literal["agrees", "disagrees", "inconclusive", "cannot tell"]
+
+_TIE_RTOL = 1e-9  # mean ranks and excesses this close are equal (float noise, not data)
+
+
+def _compare(lower: float, higher: float) -> bool | None:
+    """Whether ``lower`` < ``higher``: True, False, or None for a tie."""
+    if math.isclose(lower, higher, rel_tol=_TIE_RTOL, abs_tol=_TIE_RTOL):
+        return None
+    return lower < higher
 
 
 def thesis_seconds(technique: str, dataset: str) -> float | None:
@@ -227,15 +242,16 @@ def _finding_tsne(results: EvaluationResults) -> Finding:
         )
     (ex_p, a_p), (ex_c, a_c) = stats["primitive"], stats["complex"]
     close = abs(a_p - 0.5) < SMALL_EFFECT
-    worse = ex_c > ex_p
+    worse = _compare(ex_p, ex_c) if math.isfinite(ex_p) and math.isfinite(ex_c) else ex_c > ex_p
     ours = (
         f"median over views of t-SNE's E relative to the better of PCA/Sammon: "
         f"primitive {ex_p:+.0%}, complex {ex_c:+.0%}; median A (t-SNE vs that technique, "
         f"per-object errors): primitive {a_p:.2f} ({a_magnitude(a_p)}), complex {a_c:.2f} "
         f"({a_magnitude(a_c)}). Close on primitives: {'yes' if close else 'no'}; "
-        f"worse on complex: {'yes' if worse else 'no'}"
+        f"worse on complex: "
+        + ({True: "yes", False: "no", None: "a tie (the excesses are equal)"}[worse])
     )
-    return Finding("tsne", claim, ours, "agrees" if close and worse else "disagrees")
+    return Finding("tsne", claim, ours, _all([close, worse]))
 
 
 def _finding_worst(results: EvaluationResults) -> Finding:
@@ -259,15 +275,23 @@ def _group_ranks(
     group's for the worst; ``missing`` names what was not run — and the verdict. A
     dataset needs the group and one technique more to tell.
     """
-    parts, verdicts = [], []
+    parts: list[str] = []
+    verdicts: list[bool | None] = []
     for ds in results.datasets:
         rows = _order(ds)
         if not group <= set(ds.techniques) or len(rows) <= len(group):
             parts.append(f"{ds.name}: {missing} not run")
             continue
+        ranks = {t: rk for t, rk, _ in rows}
+        inside = [ranks[t] for t in group]
+        outside = [rk for t, rk in ranks.items() if t not in group]
+        # The group holds the ends when its worst (best) rank is strictly better (worse)
+        # than the best (worst) of the rest; equal ranks across that boundary are a tie.
+        holds = _compare(max(inside), min(outside)) if best else _compare(max(outside), min(inside))
+        verdicts.append(holds)
         ends = rows[: len(group)] if best else rows[-len(group) :]
-        verdicts.append({t for t, _, _ in ends} == group)
-        parts.append(f"{ds.name}: {_fmt_order(rows if best else ends)}")
+        tie = " (tied across the boundary: inconclusive)" if holds is None else ""
+        parts.append(f"{ds.name}: {_fmt_order(rows if best else ends)}{tie}")
     return "; ".join(parts), _all(verdicts)
 
 
@@ -281,6 +305,15 @@ def _finding_views(results: EvaluationResults) -> Finding:
     pairs = {tuple(sorted(p)): a for p, a in table.items()}
     if not pairs:
         return Finding("views", claim, "needs PCA on at least two views", "cannot tell")
+    samples = _samples(ds, ((v, "pca", v) for v in ds.views), normalised=True)
+    if len(np.unique(np.concatenate(list(samples.values())))) == 1:
+        # Every object has the same error in every view: each A is 0.5 from ties alone.
+        ours = (
+            f"PCA on {ds.name}: every object has the same error (÷ lower bound) in every "
+            f"view, so the A-tests of the {len(pairs)} view pairs are ties that cannot tell "
+            "the views apart"
+        )
+        return Finding("views", claim, ours, "inconclusive")
     counts: dict[str, int] = {}
     for a in pairs.values():
         counts[a_magnitude(a)] = counts.get(a_magnitude(a), 0) + 1
@@ -313,7 +346,10 @@ def _finding_speed(results: EvaluationResults) -> Finding:
     return Finding("speed", claim, "; ".join(parts) or "no datasets", _all(verdicts))
 
 
-def _all(verdicts: Sequence[bool]) -> Verdict:
+def _all(verdicts: Sequence[bool | None]) -> Verdict:
+    """One verdict over datasets: True agrees, False disagrees, None is a tie."""
     if not verdicts:
         return "cannot tell"
-    return "agrees" if all(verdicts) else "disagrees"
+    if any(v is False for v in verdicts):
+        return "disagrees"
+    return "inconclusive" if any(v is None for v in verdicts) else "agrees"
