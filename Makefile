@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-.PHONY: install demo test test-quick lint experience
+.PHONY: install demo test test-quick lint experience fuzz
 install: $(STAMP)
 
 # The main job on its embedded default.
@@ -28,6 +28,17 @@ test: $(STAMP)
 test-quick: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n auto -m "not slow"
+
+# The input fuzzing of tests/test_fuzz_inputs.py at length: FUZZ_EXAMPLES mutants of every
+# file kind through the real commands (CI runs 25 per kind), then per kind what was run,
+# accepted, refused, and broke (tracebacks, changed inputs: 0 expected). Reports and the
+# shortest failing input of each finding go to out/fuzz/.
+FUZZ_EXAMPLES ?= 10000
+fuzz: $(STAMP)
+	rm -rf out/fuzz
+	ONBOARD_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) ONBOARD_FUZZ_REPORT=out/fuzz \
+		$(BIN)/python -m pytest -q -n auto -p no:cacheprovider tests/test_fuzz_inputs.py; \
+		status=$$?; $(BIN)/python tests/test_fuzz_inputs.py out/fuzz; exit $$status
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
