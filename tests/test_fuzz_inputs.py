@@ -64,8 +64,10 @@ from hypothesis import strategies as st
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = int(os.environ.get("ONBOARD_FUZZ_EXAMPLES", "25"))
 REPORT_DIR = os.environ.get("ONBOARD_FUZZ_REPORT") or None
-# A run of a valid mutant takes at most ~2 s (a dataset object); 5 times that is a hang.
-TIMEOUT_S = 10.0
+# A run of a valid mutant takes at most ~2 s (a dataset object) on a quiet machine, and
+# several times that beside the rest of the suite on 2 cores; a real hang never returns,
+# so the limit is generous: a minute.
+TIMEOUT_S = float(os.environ.get("ONBOARD_FUZZ_TIMEOUT_S", "60"))
 # A mutant that makes a reader allocate without bound gets a MemoryError, not the OOM
 # killer of a shared machine.
 MEMORY_HEADROOM_BYTES = 4 << 30
@@ -886,7 +888,8 @@ class Example:
     outputs: tuple[str, ...] = ()  # relative paths (prefixes) the run may write on success
     check: Callable[[Any, Example], str | None] | None = None  # a successful run's result
     ok_codes: tuple[int, ...] = (0,)  # exit statuses of a run that did its job
-    main: Main | None = None  # instead of argv[0]'s main (the harness' own tests)
+    main: Main | None = None  # instead of argv[0]'s main (a harness step, then it)
+    scratch: tuple[str, ...] = ()  # files the harness itself writes during the run
     memory_bytes: bytes | None = None  # --remember: the file before the run
 
 
@@ -1003,7 +1006,7 @@ class Campaign:
         if "Traceback" in r.stderr:
             last = r.stderr.strip().splitlines()[-1]
             problems.append(("traceback", "stderr: " + _normalise(last, ex), _tail(r.stderr)))
-        changed = _changed(before, after)
+        changed = [c for c in _changed(before, after) if c not in ex.scratch]
         if r.returncode == 2:
             problems += self._judge_refusal(ex, r)
             if changed:
@@ -1729,9 +1732,9 @@ def test_fuzz_obj_meshes(tmp_path, obj_files, dataset_dirs):
     campaign = Campaign("obj", tmp_path)
 
     def make(draw: Draw | None, entry: str = "", base: str = "") -> Example:
-        # A valid mesh costs a whole protocol (~1.5 s) through `sim-hw dataset`, 0.05 s
-        # through a scene: the dataset entry is drawn 1 in 40.
-        entry = entry or _sample(draw, {"scene": 39, "dataset": 1})
+        # A valid mesh costs a whole protocol (~1.3 s) through `sim-hw dataset`, 0.05 s
+        # through a scene: the dataset entry is drawn 1 in 100.
+        entry = entry or _sample(draw, {"scene": 99, "dataset": 1})
         base = base or draw(st.sampled_from(["cube", "prism"]))
         root = campaign.new_root()
         # A fresh file name per example: the OBJ parser caches per path.
@@ -1741,21 +1744,27 @@ def test_fuzz_obj_meshes(tmp_path, obj_files, dataset_dirs):
         if draw is not None:
             mutate_file(draw, mesh, "obj", steps)
         if entry == "scene":
-            # The spec made from the mutant when it imports (the scene then runs on its
-            # mesh); otherwise the unmutated file's spec, which the reader must refuse.
             doc = json.loads(obj_files[f"{base}-scene"])
-            fresh = in_child(lambda: _placed_mesh(mesh, obj_files[f"{base}-xy"]), campaign.io_dir)
-            if fresh is not None:
-                doc["objects"] = [fresh]
-                steps.append("spec made from the mutant")
-            else:
-                doc["objects"][0]["spec"]["mesh_path"] = str(mesh)
+            doc["objects"][0]["spec"]["mesh_path"] = str(mesh)
             scene = root / "scene.json"
             scene.write_text(json.dumps(doc))
+            xy_m = obj_files[f"{base}-xy"]
+
+            def main(argv: list[str]) -> Any:
+                # The scene a user would make from the mutant with import_obj, made in
+                # the run's child (no fork of its own); when the mutant does not import,
+                # the unmutated file's spec stays, and the reader must refuse it.
+                with contextlib.suppress(Exception), warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    scene.write_text(json.dumps(doc | {"objects": [_placed_mesh(mesh, xy_m)]}))
+                import onboard.cli
+
+                return onboard.cli.main(argv)
+
             argv = ["onboard", "plan", "--scenario", str(scene), *_PLAN_ARGS]
             argv += ["--out", str(root / "plan-out.json")]
             return Example(entry, root, mesh, argv, steps, [scene], ("plan-out.json",),
-                           check_plan)  # fmt: skip
+                           check_plan, main=main, scratch=("scene.json",))  # fmt: skip
         ds = root / "ds"
         _link_tree(dataset_dirs["resume"], ds)
         argv = ["sim-hw", "dataset", *_DATASET_ARGS, "--out", str(ds), "--obj", str(mesh)]
