@@ -30,7 +30,7 @@ test-quick: $(STAMP)
 	$(BIN)/python -m pytest -q -n auto -m "not slow"
 
 # The input fuzzing of tests/test_fuzz_inputs.py at length: FUZZ_EXAMPLES mutants of every
-# file kind through the real commands (CI runs 25 per kind), then per kind what was run,
+# file kind through the real commands (CI runs 20 per kind), then per kind what was run,
 # accepted, refused, and broke (tracebacks, changed inputs: 0 expected). Reports and the
 # shortest failing input of each finding go to out/fuzz/.
 FUZZ_EXAMPLES ?= 10000

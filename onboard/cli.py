@@ -145,6 +145,19 @@ def _writable(path: str | None, flag: str, what: str) -> None:
 _OUTPUT_EXAMPLES = {"--out": "plan.json", "--png": "plan.png", "--remember": "memory.json"}
 
 
+def _resolved(path: str, flag: str) -> Path:
+    """``path`` made absolute with its links followed; a link loop is the user's input
+    error (Python raises RuntimeError for it), not a crash."""
+    try:
+        return Path(path).resolve()
+    except (RuntimeError, OSError) as exc:
+        raise ConfigError(
+            f"cannot be resolved ({exc.__class__.__name__}: a symbolic link loop?)",
+            subject=f"{flag} {path}",
+            hint="give a path to a regular file",
+        ) from None
+
+
 def _check_plan_outputs(args: argparse.Namespace) -> None:
     """Every output of `onboard plan` checked before the search: each a writable file,
     and none the same file as another output or an input (a plan written over the
@@ -161,7 +174,7 @@ def _check_plan_outputs(args: argparse.Namespace) -> None:
         for other, other_path in named[i + 1 :] + inputs:
             if other == "--memory" and flag == "--remember":
                 continue  # remembering into the memory recalled from is allowed
-            if Path(path).resolve() == Path(other_path).resolve():
+            if _resolved(path, flag) == _resolved(other_path, other):
                 raise OutputError(
                     f"is also the {other} file, which it would overwrite",
                     subject=f"{flag} {path}",

@@ -457,6 +457,7 @@ def check_fits_protocol(
         spec, cfg.arena_half_size_m, cfg.start_gap_m + 2.0 * robot.body_radius_m + drive_m
     )
 
+
 def run_protocol(
     spec: ObjectSpec,
     config: ProtocolConfig | None = None,

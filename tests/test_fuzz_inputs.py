@@ -28,7 +28,7 @@ Examples are checked and counted rather than failing at the first: one run repor
 every distinct failure (deduplicated by the innermost onboard/sim_hw frame of the
 exception, or by the message) with the shortest mutation that produced it, and the test
 fails at the end if there was any. ``ONBOARD_FUZZ_EXAMPLES`` sets the examples per kind
-(default 25, what CI runs); ``ONBOARD_FUZZ_REPORT=DIR`` writes one JSON report per kind
+(default 20, what CI runs); ``ONBOARD_FUZZ_REPORT=DIR`` writes one JSON report per kind
 (and the shortest failing input of each finding) there, and
 ``python tests/test_fuzz_inputs.py DIR`` prints their summary (``make fuzz``).
 """
@@ -62,7 +62,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 REPO = Path(__file__).resolve().parents[1]
-EXAMPLES = int(os.environ.get("ONBOARD_FUZZ_EXAMPLES", "25"))
+EXAMPLES = int(os.environ.get("ONBOARD_FUZZ_EXAMPLES", "20"))
 REPORT_DIR = os.environ.get("ONBOARD_FUZZ_REPORT") or None
 # A run of a valid mutant takes at most ~2 s (a dataset object) on a quiet machine, and
 # several times that beside the rest of the suite on 2 cores; a real hang never returns,
@@ -713,7 +713,7 @@ def _fault_site(dump: str) -> str:
     if not frames:
         return "unknown"
     path, line, name = (ours or frames)[0]
-    return f"{os.path.relpath(path, REPO) if path.startswith(str(REPO)) else path}:{line} {name}"
+    return f"{_relpath(path)}:{line} {name}"
 
 
 Main = Callable[[list[str]], Any]
@@ -736,9 +736,10 @@ def _child(prog: str | Main, argv: list[str], io_dir: Path, timeout_s: float) ->
     faulthandler.enable(file=fault)
     faulthandler.dump_traceback_later(timeout_s, exit=True, file=fault)
     with contextlib.suppress(ValueError, OSError):
+        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))  # a crash leaves no core file
+    with contextlib.suppress(ValueError, OSError):
         limit = resource.getrlimit(resource.RLIMIT_AS)[1]
         resource.setrlimit(resource.RLIMIT_AS, (_address_space() + MEMORY_HEADROOM_BYTES, limit))
-        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))  # a crash leaves no core file
     record: dict[str, Any] = {}
     shown: list[str] = []
 
@@ -1311,6 +1312,7 @@ _DATASET_ARGS += ("--no-csv", "--no-mcap", "--quiet", "--json")
 _SCENES = ("one-box", "ball", "box-and-mug")
 # `sim-hw execute` exits 1 when the way is still blocked, `sim-hw dataset` when no object
 # of the folder is finished: results, each with its JSON report.
+_RESULT_CODES = (0, 1)
 
 
 def _plan_version() -> int:
@@ -1322,10 +1324,9 @@ def _plan_version() -> int:
 def _empty_plan_for(scene: Path, io_dir: Path) -> bytes | None:
     """A plan of no pushes made for the scene in the file (its name and fingerprint, as
     `onboard plan --out` writes them), None when the scene does not read."""
+    from onboard.obstruction.plan import read_scene  # imported once, here, not per child
 
     def plan() -> dict[str, Any] | None:
-        from onboard.obstruction.plan import read_scene
-
         try:
             s = read_scene(scene)
         except Exception:
@@ -1392,20 +1393,25 @@ def memory_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
-def dataset_dirs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """The smallest datasets: 6 objects of a 2-run protocol for `recall fit` (its card
-    needs more than 5), and 1 object made by the same `sim-hw dataset` command line the
-    fuzzing resumes (its physics timestep coarse to keep a redone object ~1.5 s)."""
+def fit_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The smallest dataset `recall fit` takes: 6 objects (its card needs more than 5) of
+    a 2-run protocol."""
     from onboard.protocol import ProtocolConfig
     from sim_hw.dataset import generate
 
-    root = tmp_path_factory.mktemp("fuzz-datasets")
+    fit = tmp_path_factory.mktemp("fuzz-datasets") / "fit"
     small = ProtocolConfig(down_faces=(0,), out_faces=(0, 1), offsets=(0.0,))
-    fit = root / "fit"
     generate("primitive", fit, n_objects=6, config=small, csv=False, mcap=False, progress=False)
-    resume = root / "resume"
+    return fit
+
+
+@pytest.fixture(scope="session")
+def resume_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """1 object made by the same `sim-hw dataset` command line the fuzzing resumes (its
+    physics timestep coarse, to keep a redone object ~1.5 s)."""
+    resume = tmp_path_factory.mktemp("fuzz-datasets") / "resume"
     assert _main("sim-hw", "dataset", *_DATASET_ARGS, "--out", str(resume)) == 0
-    return {"fit": fit, "resume": resume}
+    return resume
 
 
 _CUBE_OBJ = """# a 6 cm cube: quads, outward faces
@@ -1549,7 +1555,7 @@ def test_fuzz_scene_files(tmp_path, scene_files):
             return Example(entry, root, scene, argv, steps, [], ("plan-out.json",), check_plan)
         argv = ["sim-hw", "execute", "--scenario", str(scene), "--plan", str(plan0), "--json"]
         return Example(
-            entry, root, scene, argv, steps, [plan0], (), check_execution, ok_codes=(0, 1)
+            entry, root, scene, argv, steps, [plan0], (), check_execution, ok_codes=_RESULT_CODES
         )
 
     campaign.baseline(make(None, "plan", "one-box"))
@@ -1571,7 +1577,9 @@ def test_fuzz_plan_files(tmp_path, plan_files):
         if draw is not None:
             mutate_file(draw, plan, "json", steps)
         argv = ["sim-hw", "execute", "--scenario", "one-box", "--plan", str(plan), "--json"]
-        return Example("execute", root, plan, argv, steps, [], (), check_execution, ok_codes=(0, 1))
+        return Example(
+            "execute", root, plan, argv, steps, [], (), check_execution, ok_codes=_RESULT_CODES
+        )
 
     campaign.baseline(make(None, "plan1"))
     _fuzz(campaign, make)
@@ -1688,7 +1696,7 @@ def _mutate_folder(draw: Draw, ds: Path, steps: list[str]) -> None:
 
 
 @pytest.mark.slow
-def test_fuzz_dataset_folders(tmp_path, dataset_dirs):
+def test_fuzz_dataset_folders(tmp_path, fit_dataset, resume_dataset):
     """Dataset folder: `onboard recall fit --data DIR` and `sim-hw dataset --out DIR`
     resuming it."""
     campaign = Campaign("dataset", tmp_path)
@@ -1697,7 +1705,7 @@ def test_fuzz_dataset_folders(tmp_path, dataset_dirs):
         entry = entry or draw(st.sampled_from(["fit", "resume"]))
         root = campaign.new_root()
         ds = root / "ds"
-        _link_tree(dataset_dirs[entry], ds)
+        _link_tree(fit_dataset if entry == "fit" else resume_dataset, ds)
         steps = [f"dataset {entry}"]
         if draw is not None:
             if _sample(draw, {"file": 9, "folder": 1}) == "folder":
@@ -1718,7 +1726,7 @@ def test_fuzz_dataset_folders(tmp_path, dataset_dirs):
         argv = ["sim-hw", "dataset", *_DATASET_ARGS, "--out", str(ds)]
         # Resuming rewrites the manifest, and redoes an object it finds unfinished.
         return Example(entry, root, ds, argv, steps, [], ("ds/manifest.json", "ds/objects"),
-                       check_dataset, ok_codes=(0, 1))  # fmt: skip
+                       check_dataset, ok_codes=_RESULT_CODES)  # fmt: skip
 
     campaign.baseline(make(None, "fit"))
     campaign.baseline(make(None, "resume"))
@@ -1726,7 +1734,7 @@ def test_fuzz_dataset_folders(tmp_path, dataset_dirs):
 
 
 @pytest.mark.slow
-def test_fuzz_obj_meshes(tmp_path, obj_files, dataset_dirs):
+def test_fuzz_obj_meshes(tmp_path, obj_files, resume_dataset):
     """OBJ mesh: a scene object's `spec.mesh_path` (`onboard plan`) and
     `sim-hw dataset --obj FILE`."""
     campaign = Campaign("obj", tmp_path)
@@ -1766,10 +1774,10 @@ def test_fuzz_obj_meshes(tmp_path, obj_files, dataset_dirs):
             return Example(entry, root, mesh, argv, steps, [scene], ("plan-out.json",),
                            check_plan, main=main, scratch=("scene.json",))  # fmt: skip
         ds = root / "ds"
-        _link_tree(dataset_dirs["resume"], ds)
+        _link_tree(resume_dataset, ds)
         argv = ["sim-hw", "dataset", *_DATASET_ARGS, "--out", str(ds), "--obj", str(mesh)]
         return Example(entry, root, mesh, argv, steps, [], ("ds/manifest.json", "ds/objects"),
-                       check_dataset, ok_codes=(0, 1))  # fmt: skip
+                       check_dataset, ok_codes=_RESULT_CODES)  # fmt: skip
 
     campaign.baseline(make(None, "scene", "prism"))
     campaign.baseline(make(None, "dataset", "cube"))

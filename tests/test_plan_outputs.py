@@ -157,3 +157,13 @@ def test_the_missing_memory_hint_names_the_seed_memory_by_its_absolute_path(cli,
     r = _plan(cli, "--algo", "ebtts", "--memory", str(tmp_path / "none.json"))
     line = _one_line_error(r, str(tmp_path / "none.json"), "no such experience file")
     assert str(SHIPPED / "experience.json") in line
+
+
+def test_an_output_path_in_a_symlink_loop_is_one_error_naming_it(tmp_path, cli):
+    loop = tmp_path / "memory.json"
+    loop.symlink_to(loop)  # resolves to itself: a loop
+    r = cli("onboard", "plan", "--scenario", "one-box", "--iterations", "1",
+            "--remember", str(loop), "--out", str(tmp_path / "plan.json"))  # fmt: skip
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    (line,) = [ln for ln in r.stderr.splitlines() if "error:" in ln]
+    assert str(loop) in line

@@ -70,17 +70,20 @@ def _create_collision_shape(client_id: int, spec: ObjectSpec) -> int:
             raise ObjectLoadError(
                 "mesh file not found", subject=str(spec.mesh_path), hint="check the path"
             )
-        shape = p.createCollisionShape(
-            p.GEOM_MESH,
-            fileName=spec.mesh_path,
-            meshScale=list(spec.mesh_scale),
-            collisionFramePosition=list(spec.mesh_offset_m),
-            physicsClientId=client_id,
-        )
+        try:
+            shape = p.createCollisionShape(
+                p.GEOM_MESH,
+                fileName=spec.mesh_path,
+                meshScale=list(spec.mesh_scale),
+                collisionFramePosition=list(spec.mesh_offset_m),
+                physicsClientId=client_id,
+            )
+        except p.error:  # PyBullet raises instead of returning -1 for some bad meshes
+            shape = -1
     if shape < 0:
         raise ObjectLoadError(
             "PyBullet could not create the collision shape",
-            subject=spec.object_id,
+            subject=str(spec.mesh_path) if spec.kind == "mesh" else spec.object_id,
             hint="check the mesh file loads in PyBullet",
         )
     return shape

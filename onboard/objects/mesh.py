@@ -173,10 +173,13 @@ def mesh_volume(path: str | os.PathLike[str], scale: float | Sequence[float] = 1
     # welding across pieces would make their shared edges look non-manifold.
     closed = all(_closed_and_oriented(wt[g][keep[g]]) for g in mesh.groups)
     a, b, c = verts[tris[keep, 0]], verts[tris[keep, 1]], verts[tris[keep, 2]]
-    tet = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
-    signed = float(tet.sum())
-    bbox = verts[np.unique(tris)]
-    bbox_volume = float(np.prod(bbox.max(axis=0) - bbox.min(axis=0)))
+    # Absurd coordinates (1e150) overflow to inf here; the checks below refuse the mesh
+    # as degenerate, so numpy's warnings would only add lines to that one error.
+    with np.errstate(over="ignore", invalid="ignore"):
+        tet = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+        signed = float(tet.sum())
+        bbox = verts[np.unique(tris)]
+        bbox_volume = float(np.prod(bbox.max(axis=0) - bbox.min(axis=0)))
     tiny = max(1e-15, 1e-9 * bbox_volume)
     # A closed mesh cannot hold more than the hulls of its parts; tolerance for rounding.
     if closed and abs(signed) > tiny and abs(signed) <= hull_total * (1 + 1e-6) + tiny:
