@@ -936,9 +936,10 @@ _VIOLATIONS = (
 class Campaign:
     """Runs the examples of one file kind and keeps the counts and the findings."""
 
-    def __init__(self, kind: str, work: Path) -> None:
+    def __init__(self, kind: str, work: Path, report_dir: str | None = REPORT_DIR) -> None:
         self.kind = kind
         self.work = work
+        self.report_dir = report_dir
         self.io_dir = work / "io"  # the runs' stdout, stderr and result: not an input
         self.io_dir.mkdir()
         self.n = 0
@@ -1057,9 +1058,9 @@ class Campaign:
 
     def _keep_input(self, ex: Example, f: Finding) -> str:
         """Copy the mutated input of a finding's shortest example for reproduction."""
-        if REPORT_DIR is None or not (ex.target.is_file() or ex.target.is_dir()):
+        if self.report_dir is None or not (ex.target.is_file() or ex.target.is_dir()):
             return ""
-        keep = Path(REPORT_DIR) / "inputs" / f"{self.kind}-{abs(hash(f.key)) % 10**8:08d}"
+        keep = Path(self.report_dir) / "inputs" / f"{self.kind}-{abs(hash(f.key)) % 10**8:08d}"
         shutil.rmtree(keep, ignore_errors=True)
         keep.mkdir(parents=True, exist_ok=True)
         dst = keep / ex.target.name
@@ -1117,9 +1118,9 @@ class Campaign:
 
     def finish(self) -> None:
         doc = self.report()
-        if REPORT_DIR is not None:
-            Path(REPORT_DIR).mkdir(parents=True, exist_ok=True)
-            (Path(REPORT_DIR) / f"{self.kind}.json").write_text(json.dumps(doc, indent=1))
+        if self.report_dir is not None:
+            Path(self.report_dir).mkdir(parents=True, exist_ok=True)
+            (Path(self.report_dir) / f"{self.kind}.json").write_text(json.dumps(doc, indent=1))
         bad = [f for f in self.findings.values() if f.category in _VIOLATIONS]
         assert not bad, f"{self.kind}: {len(bad)} distinct failures in {self.n} examples\n" + (
             "\n".join(
@@ -1825,7 +1826,7 @@ def test_the_harness_reports_an_escaping_exception_a_hang_and_a_crash(tmp_path):
 
 
 def test_the_harness_counts_a_changed_input_and_a_second_stderr_line(tmp_path):
-    campaign = Campaign("selftest", tmp_path)
+    campaign = Campaign("selftest", tmp_path, report_dir=None)
     root = campaign.new_root()
     target = root / "scene.json"
     target.write_text("[]")
