@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 import re
 import shutil
@@ -46,7 +45,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from onboard.errors import OnboardError
-from onboard.manifest import read_versioned_json
+from onboard.manifest import count_in, finite_number, read_versioned_json
 from onboard.messages.schemas import json_schema, message_info, to_payload
 from onboard.messages.types import BodyState, Contact, ProtocolRun, ProtocolRunGeometry
 from onboard.npz import ArraySpec, read_npz
@@ -265,21 +264,8 @@ def _write_mcap(path: Path, result: ObjectProtocolResult) -> None:
 # -- reading: one validator per document ---------------------------------------------------
 
 
-def _finite_number(v: object) -> bool:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        return False
-    try:
-        return math.isfinite(v)
-    except OverflowError:  # an int beyond the range of a float
-        return False
-
-
-def _count(v: object, lo: int, hi: int) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
-
-
 def _numbers(v: object, n: int) -> bool:
-    return isinstance(v, list) and len(v) == n and all(_finite_number(x) for x in v)
+    return isinstance(v, list) and len(v) == n and all(finite_number(x) for x in v)
 
 
 def valid_object_id(object_id: object) -> bool:
@@ -299,10 +285,10 @@ def read_manifest(path: str | Path, *, remedy: str = _MANIFEST_REMEDY) -> dict[s
 
     if not (isinstance(doc.get("set"), str) and doc["set"]):
         raise bad("'set' is not a set name")
-    if not _count(doc.get("seed"), -(2**63), 2**63):
+    if not count_in(doc.get("seed"), -(2**63), 2**63):
         raise bad("'seed' is not an integer")
     requested = doc.get("objects_requested")
-    if requested is not None and not _count(requested, 1, 2**63):
+    if requested is not None and not count_in(requested, 1, 2**63):
         raise bad("'objects_requested' is neither null nor a positive integer")
     for key in ("protocol", "robot"):
         if not isinstance(doc.get(key), dict):
@@ -347,13 +333,13 @@ def _geometry_problem(g: object) -> str | None:
     if not isinstance(g, dict) or set(g) != _GEOMETRY_FIELDS:
         return f"is not an object with the fields {sorted(_GEOMETRY_FIELDS)}"
     for name, top in _GEOMETRY_INDICES.items():
-        if not _count(g[name], 0, top):
+        if not count_in(g[name], 0, top):
             return f"{name} is not an index in 0..{top}"
     for name, n in _GEOMETRY_VECTORS.items():
         if not _numbers(g[name], n):
             return f"{name} is not {n} finite numbers"
     for name in _GEOMETRY_FIELDS - set(_GEOMETRY_INDICES) - set(_GEOMETRY_VECTORS):
-        if not _finite_number(g[name]):
+        if not finite_number(g[name]):
             return f"{name} is not a finite number"
     return None
 
@@ -379,7 +365,7 @@ def read_object_json(path: str | Path, object_id: str) -> dict[str, Any]:
         raise bad("'spec' is not an object")
     if not isinstance(spec.get("kind"), str):
         raise bad("spec.kind is not text")
-    if not (_finite_number(spec.get("mass_kg")) and spec["mass_kg"] > 0):
+    if not (finite_number(spec.get("mass_kg")) and spec["mass_kg"] > 0):
         raise bad("spec.mass_kg is not a positive number")
     half = spec.get("bbox_half_extents_m")
     if not (_numbers(half, 3) and all(h >= 0 for h in half)):
@@ -387,10 +373,10 @@ def read_object_json(path: str | Path, object_id: str) -> dict[str, Any]:
     protocol = doc.get("protocol")
     if not isinstance(protocol, dict):
         raise bad("'protocol' is not an object")
-    if not _count(protocol.get("n_samples"), 1, _MAX_RUN_SAMPLES):
+    if not count_in(protocol.get("n_samples"), 1, _MAX_RUN_SAMPLES):
         raise bad("protocol.n_samples is not a positive count")
     for key in ("sample_period_s", "still_s"):
-        if not (_finite_number(protocol.get(key)) and protocol[key] >= 0):
+        if not (finite_number(protocol.get(key)) and protocol[key] >= 0):
             raise bad(f"protocol.{key} is not a non-negative number")
     if protocol["sample_period_s"] <= 0:
         raise bad("protocol.sample_period_s is not positive")

@@ -12,6 +12,7 @@ make a good one.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Collection
 from pathlib import Path
 from typing import Any
@@ -130,3 +131,33 @@ def _json_kind(value: object) -> str:
     if isinstance(value, bool) or value is None:
         return "literal"
     return "number"
+
+
+def json_type(value: object) -> str:
+    """The JSON name of a value's type, for messages ("a number", "an object", ...)."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int | float):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list | tuple):
+        return "a list"
+    return "an object" if isinstance(value, dict) else type(value).__name__
+
+
+def finite_number(v: object) -> bool:
+    """A JSON number that is finite as a float (not a boolean, not an overflowing int)."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # an int beyond the range of a float
+        return False
+
+
+def count_in(v: object, lo: int, hi: int) -> bool:
+    """An integer (not a boolean) in [lo, hi]."""
+    return isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi

@@ -560,6 +560,7 @@ def test_control_and_the_hardware_interface_import_only_the_layers_below():
                 # Standard library and numpy only: runs on the robot without PyBullet.
                 assert top in {
                     "__future__",
+                    "abc",
                     "numpy",
                     "math",
                     "enum",

@@ -21,6 +21,7 @@ Subclasses implement :meth:`Behaviour.start` (once, on the first tick of a run),
 
 from __future__ import annotations
 
+import abc
 import enum
 from collections.abc import Callable
 
@@ -50,7 +51,7 @@ class Status(enum.Enum):
         return self in (Status.SUCCESS, Status.FAILURE)
 
 
-class Behaviour:
+class Behaviour(abc.ABC):
     """Base of every behaviour: the tick/stop lifecycle around ``start``/``update``."""
 
     def __init__(self, name: str) -> None:
@@ -75,13 +76,14 @@ class Behaviour:
         self.status = Status.INVALID
 
     # -- for subclasses -------------------------------------------------------------
-    def start(self, now_s: float) -> None:
+    def start(self, now_s: float) -> None:  # noqa: B027 - an optional hook
         """Begin a run (the first tick after construction, a finish or a stop)."""
 
+    @abc.abstractmethod
     def update(self, now_s: float) -> Status:
-        raise NotImplementedError
+        """One decision of a run: RUNNING, SUCCESS or FAILURE; never blocks."""
 
-    def halt(self) -> None:
+    def halt(self) -> None:  # noqa: B027 - an optional hook
         """What :meth:`stop` does; must be idempotent."""
 
     def __repr__(self) -> str:

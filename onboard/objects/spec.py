@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from onboard.errors import ObjectLoadError
+from onboard.manifest import json_type
 
 __all__ = [
     "DEFAULT_LATERAL_FRICTION",
@@ -149,7 +150,7 @@ class ObjectSpec:
         """
         if not isinstance(data, dict):
             raise ObjectLoadError(
-                f"an object spec must be a JSON object, not {_json_type(data)}",
+                f"an object spec must be a JSON object, not {json_type(data)}",
                 subject="<?>",
                 hint=_SPEC_HINT,
             )
@@ -220,21 +221,6 @@ _FIELDS_OF_KIND = {
 # tolerance: JSON keeps floats exactly, so only another machine's rounding is allowed.
 _REL_TOL = 1e-6
 _ABS_TOL_M = 1e-9
-
-
-def _json_type(value: object) -> str:
-    """The JSON name of a value's type, for messages."""
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, int | float):
-        return "a number"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, list | tuple):
-        return "a list"
-    return "an object" if isinstance(value, dict) else type(value).__name__
 
 
 def _as_float(value: object) -> float | None:

@@ -69,6 +69,7 @@ import numpy as np
 from onboard.epuck import EPUCK1, EPuckBody, EPuckSpec, build_epuck
 from onboard.errors import ConfigError, OnboardError
 from onboard.geometry import Pose2D, quat_from_yaw, quat_to_matrix
+from onboard.manifest import json_type
 from onboard.messages.types import MAX_MAP_OBJECTS, POSITION_LIMIT_M
 from onboard.objects import ObjectSpec, build_body
 from onboard.obstruction.arena import DEFAULT_RESOLUTION_M, Arena
@@ -238,7 +239,7 @@ class _Reader:
         required, optional = keys
         label = where or "a scene"
         if not isinstance(value, dict):
-            raise self.error(where, f"{label} must be a JSON object, not {_json_type(value)}")
+            raise self.error(where, f"{label} must be a JSON object, not {json_type(value)}")
         unknown = sorted(str(k) for k in value if k not in required | optional)
         if unknown:
             raise self.error(
@@ -453,18 +454,6 @@ class _Reader:
                 f"(between {-MAX_SINK_M:g} and {MAX_DROP_M:g} m)",
                 "stand it on the ground (resting_pose gives the pose)",
             )
-
-
-def _json_type(value: object) -> str:
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, int | float):
-        return "a number"
-    if isinstance(value, str):
-        return "a string"
-    return "a list" if isinstance(value, list) else type(value).__name__
 
 
 def _inside(rect: Sequence[float], bounds: Sequence[float]) -> bool:

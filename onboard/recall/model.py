@@ -24,7 +24,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from onboard.errors import OnboardError
-from onboard.manifest import read_versioned_json
+from onboard.manifest import count_in, finite_number, read_versioned_json
 from onboard.npz import ArraySpec, read_npz
 
 __all__ = [
@@ -282,19 +281,6 @@ _MAX_ENTRIES = 100_000_000
 _SHA256 = re.compile(r"[0-9a-f]{64}")
 
 
-def _finite_number(v: object) -> bool:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        return False
-    try:
-        return math.isfinite(v)
-    except OverflowError:  # an int beyond the range of a float
-        return False
-
-
-def _count(v: object, lo: int, hi: int) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
-
-
 def read_model_manifest(path: str | Path) -> dict[str, Any]:
     """The model manifest at ``path`` as :meth:`RecallModel.save` writes it, or a
     :class:`RecallModelError` naming the file."""
@@ -318,20 +304,20 @@ def read_model_manifest(path: str | Path) -> dict[str, Any]:
     if not (
         isinstance(times, list)
         and times
-        and all(_finite_number(t) for t in times)
+        and all(finite_number(t) for t in times)
         and all(a < b for a, b in itertools.pairwise(times))
     ):
         raise bad("time_points_s is not a list of increasing times")
-    if not _count(doc.get("n_features"), 1, _MAX_ENTRIES):
+    if not count_in(doc.get("n_features"), 1, _MAX_ENTRIES):
         raise bad("n_features is not a positive count")
-    if not _count(doc.get("n_components"), 1, doc["n_features"]):
+    if not count_in(doc.get("n_components"), 1, doc["n_features"]):
         raise bad("n_components is not a count from 1 to n_features")
-    if not _count(doc.get("n_objects"), 1, _MAX_ENTRIES):
+    if not count_in(doc.get("n_objects"), 1, _MAX_ENTRIES):
         raise bad("n_objects is not a positive count")
     d = doc["n_components"]
     if d * doc["n_features"] > _MAX_ENTRIES or d * doc["n_objects"] > _MAX_ENTRIES:
         raise bad("the dimensions give arrays far larger than any model's")
-    if not (_finite_number(doc.get("similarity_scale")) and doc["similarity_scale"] > 0):
+    if not (finite_number(doc.get("similarity_scale")) and doc["similarity_scale"] > 0):
         raise bad("similarity_scale is not a positive number")
     files = doc.get("files")
     if not isinstance(files, dict) or not all(
