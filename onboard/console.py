@@ -16,16 +16,26 @@ benchmark never imports a command line.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import ctypes
 import json
 import os
 import select
 import sys
-from collections.abc import Sequence
+import tempfile
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 from onboard.errors import OnboardError
 
-__all__ = ["EXIT_INTERRUPTED", "EXIT_STDOUT_CLOSED", "EXIT_USAGE", "emit_json", "run_command"]
+__all__ = [
+    "EXIT_INTERRUPTED",
+    "EXIT_STDOUT_CLOSED",
+    "EXIT_USAGE",
+    "emit_json",
+    "native_stdout_captured",
+    "run_command",
+]
 
 EXIT_USAGE = 2  # a bad input, as argparse exits for a bad option
 EXIT_INTERRUPTED = 130  # 128 + SIGINT
@@ -40,6 +50,46 @@ def emit_json(doc: Any) -> None:
     json.dump(doc, sys.stdout, indent=2, sort_keys=False)
     sys.stdout.write("\n")
     sys.stdout.flush()
+
+
+def _flush_native_stdio() -> None:
+    """Flush the C library's stdio buffers (what native code printf'd, not yet written)."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None).fflush(None)
+
+
+@contextlib.contextmanager
+def native_stdout_captured() -> Iterator[list[str]]:
+    """Keep what native code prints on file descriptor 1 off stdout for the block.
+
+    PyBullet prints its warnings (``b3Warning … createCollisionShape failed``) with C's
+    printf, past ``sys.stdout``; on stdout they would corrupt a ``--json`` document.
+    The block's native output is captured instead and given, line by line, in the
+    yielded list once the block ends. Native code writes to descriptor 1 whatever
+    ``sys.stdout`` is; when the process has no descriptor 1 the block runs as it is."""
+    lines: list[str] = []
+    fd = 1
+    try:
+        os.fstat(fd)
+    except OSError:
+        yield lines
+        return
+    sys.stdout.flush()
+    _flush_native_stdio()
+    saved = os.dup(fd)
+    try:
+        with tempfile.TemporaryFile() as sink:
+            os.dup2(sink.fileno(), fd)
+            try:
+                yield lines
+            finally:
+                _flush_native_stdio()
+                os.dup2(saved, fd)
+                sink.seek(0)
+                text = sink.read().decode("utf-8", "replace")
+                lines.extend(line for line in text.splitlines() if line.strip())
+    finally:
+        os.close(saved)
 
 
 def _stdout_fd() -> int | None:

@@ -34,6 +34,8 @@ def read_json(path: str | Path, *, error: type[OnboardError], kind: str, remedy:
         raise error(f"missing {kind}", subject=str(p), hint=remedy)
     if p.is_dir():
         raise error(f"{kind} is a folder, not a file", subject=str(p), hint=remedy)
+    if not p.is_file():  # a named pipe or a device would block or never end
+        raise error(f"{kind} is not a regular file", subject=str(p), hint=remedy)
     try:
         text = p.read_bytes().decode("utf-8")
     except OSError as exc:

@@ -119,7 +119,9 @@ class ProtocolConfig:
             raise bad("start_gap_m", self.start_gap_m, "the robot must start outside the object")
         if not (0.0 <= self.still_s < self.duration_s):
             raise bad("still_s", self.still_s, "must lie in [0, duration_s)")
-        if not (self.physics.timestep_s > 0.0 and self.sample_period_s > 0.0):
+        if not all(
+            math.isfinite(t) and t > 0.0 for t in (self.physics.timestep_s, self.sample_period_s)
+        ):
             raise bad("timestep_s", self.physics.timestep_s, "timesteps must be positive")
         self.substeps  # noqa: B018 - raises for a timestep that does not divide the period
         still = self.still_s / self.sample_period_s

@@ -326,6 +326,12 @@ def test_walls_count_like_obstacles():
     assert_gap_width(a.width_m, 0.10)
 
 
+@pytest.mark.parametrize("resolution_m", [1e-6, 5e-324])  # 5e-324 squared is 0
+def test_a_resolution_too_fine_for_any_grid_is_a_config_error_counting_its_cells(resolution_m):
+    with pytest.raises(ConfigError, match="cells"):
+        Arena.corridor(resolution_m=resolution_m)
+
+
 def test_invalid_arenas_and_obstacles_are_rejected_with_config_errors():
     with pytest.raises(ConfigError):
         Arena(bounds=(0.5, -0.5, -0.1, 0.1), start=(0, 1, 0, 1), goal=(0, 1, 0, 1))

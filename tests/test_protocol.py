@@ -176,6 +176,12 @@ def test_substeps_rejects_a_timestep_that_does_not_divide_the_sample_period(time
         _ = cfg.substeps
 
 
+@pytest.mark.parametrize("timestep_s", [math.inf, math.nan, 0.0, -0.005])
+def test_validate_refuses_a_timestep_that_is_not_a_positive_finite_time(timestep_s):
+    with pytest.raises(ConfigError, match="timestep"):
+        ProtocolConfig(physics=PhysicsConfig(timestep_s=timestep_s)).validate()
+
+
 @pytest.mark.parametrize(("timestep_s", "n"), [(0.005, 10), (0.01, 5), (0.05, 1), (0.001, 50)])
 def test_substeps_is_the_number_of_physics_steps_per_sample(timestep_s, n):
     assert ProtocolConfig(physics=PhysicsConfig(timestep_s=timestep_s)).substeps == n

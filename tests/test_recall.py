@@ -94,7 +94,7 @@ def test_time_points_that_are_not_sample_times_are_rejected():
 # -- model -------------------------------------------------------------------------------
 
 
-def _model(tmp_path: Path, n: int = 30, d_feat: int = 40):
+def _model(tmp_path: Path, n: int = 30, d_feat: int = 70):  # one run of view pq
     rng = np.random.default_rng(3)
     latent = rng.normal(size=(n, 3))
     x = latent @ rng.normal(size=(3, d_feat)) + 0.01 * rng.normal(size=(n, d_feat))
@@ -188,7 +188,7 @@ def test_dimension_mismatch_between_files_is_an_error_naming_the_file(tmp_path):
     m, _, _ = _model(tmp_path)
     other = tmp_path / "other"
     rng = np.random.default_rng(1)
-    x2 = rng.normal(size=(10, 40))
+    x2 = rng.normal(size=(10, 70))
     fit_pca(
         x2,
         [f"o{i}" for i in range(10)],

@@ -218,7 +218,7 @@ def test_bench_recall_checks_data_before_its_latency_run(cli, tmp_path, monkeypa
 @pytest.fixture
 def model_dir(tmp_path) -> Path:
     rng = np.random.default_rng(5)
-    x = rng.normal(size=(12, 30))
+    x = rng.normal(size=(12, 140))  # two runs of view pq at the five time points
     ids = [f"obj-{i:02d}" for i in range(12)]
     fit_pca(x, ids, view="pq", time_points_s=TIME_POINTS_S, n_components=4).save(tmp_path)
     return tmp_path
@@ -246,9 +246,12 @@ MANIFEST_DAMAGE = {
     "time points empty": {"time_points_s": []},
     "time points decreasing": {"time_points_s": [9.0, 7.0]},
     "time points text": {"time_points_s": ["7"]},
-    "features a string": {"n_features": "30"},
+    "time point between samples": {"time_points_s": [7.07, 9.0, 11.0, 13.0, 15.0]},
+    "time point after the run": {"time_points_s": [7.0, 9.0, 11.0, 13.0, 16.0]},
+    "features not whole runs": {"n_features": 139},
+    "features a string": {"n_features": "140"},
     "features zero": {"n_features": 0},
-    "components above features": {"n_components": 31},
+    "components above features": {"n_components": 141},
     "components true": {"n_components": True},
     "objects huge": {"n_objects": 10**15},
     "scale zero": {"similarity_scale": 0},

@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -109,6 +110,7 @@ def _box_of_size(doc: dict[str, Any], half_m: tuple[float, float, float]) -> dic
         ("arena.goal", [0.45, 0.9, -0.15, 0.15], "not inside the bounds"),
         ("arena.bounds", [0.6, -0.6, -0.2, 0.2], "empty"),
         ("arena.resolution_m", 1e-300, "resolution_m"),
+        ("arena.resolution_m", 5e-324, "resolution_m"),  # its square is 0
         ("arena.walls.0", [[-0.6, 0.15], [0.6, 0.15], [0.0, 0.16], [0.6, 0.2], [-0.6, 0.2]],
          "not a convex polygon"),
         ("objects.0.spec.density_kg_m3", 1e308, "mass_kg"),
@@ -142,6 +144,9 @@ def test_a_scene_that_is_not_a_json_object_or_not_text_is_refused_naming_the_fil
     folder = tmp_path / "folder.json"
     folder.mkdir()
     _one_line_error(_plan(cli, folder), folder, "folder")
+    fifo = tmp_path / "pipe.json"
+    os.mkfifo(fifo)  # reading it would wait for a writer for ever
+    _one_line_error(_plan(cli, fifo), fifo, "not a regular file")
 
 
 def test_a_mesh_object_whose_obj_is_garbage_is_refused_before_planning(cli, tmp_path):
@@ -154,6 +159,19 @@ def test_a_mesh_object_whose_obj_is_garbage_is_refused_before_planning(cli, tmp_
         obj.write_text(text)
         path = _write(tmp_path, _set(doc, "objects.1.spec.mesh_path", str(obj)), f"{name}.json")
         _one_line_error(_plan(cli, path), path, str(obj), needle)
+
+
+def test_a_mesh_pybullet_refuses_is_one_error_in_its_words_and_stdout_stays_clean(cli, tmp_path):
+    # The mug itself, under a name PyBullet will not load: it passes our OBJ reader and
+    # the spec's checksum and box, and fails only when PyBullet builds the shape, which
+    # prints its complaint on the process' stdout (file descriptor 1) from C.
+    doc = _scene_doc("box-and-mug")
+    mug = tmp_path / "mug.mesh"
+    mug.write_bytes(Path(doc["objects"][1]["spec"]["mesh_path"]).read_bytes())
+    path = _write(tmp_path, _set(doc, "objects.1.spec.mesh_path", str(mug)))
+    r = _plan(cli, path, "--json")
+    _one_line_error(r, mug, "invalid mesh filename extension")
+    assert r.stdout == ""
 
 
 def test_a_mesh_file_other_than_the_one_the_spec_was_made_from_is_refused(cli, tmp_path):

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from onboard.console import native_stdout_captured
 from onboard.errors import ObjectLoadError
 from onboard.geometry import quat_to_matrix
 from onboard.objects.spec import ObjectSpec
@@ -51,6 +52,15 @@ class ShapeCache:
         return len(self._shapes)
 
 
+def _pybullet_reason(lines: Sequence[str]) -> str:
+    """PyBullet's own words for refusing a mesh, without its source locations."""
+    for line in lines:
+        text = line.strip().lstrip(":").strip()
+        if text and not text.startswith("b3Warning") and "createCollisionShape failed" not in text:
+            return text
+    return ""
+
+
 def _create_collision_shape(client_id: int, spec: ObjectSpec) -> int:
     import pybullet as p
 
@@ -70,19 +80,23 @@ def _create_collision_shape(client_id: int, spec: ObjectSpec) -> int:
             raise ObjectLoadError(
                 "mesh file not found", subject=str(spec.mesh_path), hint="check the path"
             )
-        try:
-            shape = p.createCollisionShape(
-                p.GEOM_MESH,
-                fileName=spec.mesh_path,
-                meshScale=list(spec.mesh_scale),
-                collisionFramePosition=list(spec.mesh_offset_m),
-                physicsClientId=client_id,
-            )
-        except p.error:  # PyBullet raises instead of returning -1 for some bad meshes
-            shape = -1
+        # PyBullet prints its complaint about a mesh on the process' stdout, where it
+        # would corrupt a --json document; the ObjectLoadError below says it instead.
+        with native_stdout_captured() as said:
+            try:
+                shape = p.createCollisionShape(
+                    p.GEOM_MESH,
+                    fileName=spec.mesh_path,
+                    meshScale=list(spec.mesh_scale),
+                    collisionFramePosition=list(spec.mesh_offset_m),
+                    physicsClientId=client_id,
+                )
+            except p.error:  # PyBullet raises instead of returning -1 for some bad meshes
+                shape = -1
     if shape < 0:
+        reason = _pybullet_reason(said) if spec.kind == "mesh" else ""
         raise ObjectLoadError(
-            "PyBullet could not create the collision shape",
+            "PyBullet could not create the collision shape" + (f": {reason}" if reason else ""),
             subject=str(spec.mesh_path) if spec.kind == "mesh" else spec.object_id,
             hint="check the mesh file loads in PyBullet",
         )

@@ -75,9 +75,10 @@ class Arena:
         if not (isinstance(r, int | float) and math.isfinite(r) and r > 0):
             raise ConfigError(f"resolution_m {r!r} must be positive", subject="arena")
         x0, x1, y0, y1 = self.bounds
-        if (x1 - x0) / r * (y1 - y0) / r > 4e6:
+        cells = ((x1 - x0) / r) * ((y1 - y0) / r)
+        if cells > 4e6:
             raise ConfigError(
-                f"the grid would have {(x1 - x0) * (y1 - y0) / r**2:.3g} cells",
+                f"the grid would have {cells:.3g} cells",
                 subject="arena",
                 hint="use a coarser resolution_m or smaller bounds",
             )

@@ -284,7 +284,8 @@ _SHA256 = re.compile(r"[0-9a-f]{64}")
 def read_model_manifest(path: str | Path) -> dict[str, Any]:
     """The model manifest at ``path`` as :meth:`RecallModel.save` writes it, or a
     :class:`RecallModelError` naming the file."""
-    from onboard.recall.views import VIEWS
+    from onboard.protocol import ProtocolConfig
+    from onboard.recall.views import VIEWS, feature_count
 
     remedy = "build the model with this version: onboard recall fit --data DIR --out DIR"
     doc = read_versioned_json(
@@ -308,8 +309,26 @@ def read_model_manifest(path: str | Path) -> dict[str, Any]:
         and all(a < b for a, b in itertools.pairwise(times))
     ):
         raise bad("time_points_s is not a list of increasing times")
+    grid = ProtocolConfig()
+    off_grid = [
+        t
+        for t in times
+        if not (0.0 <= t <= grid.duration_s)
+        or abs(t / grid.sample_period_s - round(t / grid.sample_period_s)) > 1e-6
+    ]
+    if off_grid:
+        raise bad(
+            f"time_points_s {off_grid} are not sample times of the protocol "
+            f"(multiples of {grid.sample_period_s} s from 0 to {grid.duration_s} s)"
+        )
     if not count_in(doc.get("n_features"), 1, _MAX_ENTRIES):
         raise bad("n_features is not a positive count")
+    per_run = len(times) * 2 * feature_count(doc["view"])
+    if doc["n_features"] % per_run:
+        raise bad(
+            f"n_features {doc['n_features']} is not a whole number of runs: view "
+            f"{doc['view']} at {len(times)} time points has {per_run} features per run"
+        )
     if not count_in(doc.get("n_components"), 1, doc["n_features"]):
         raise bad("n_components is not a count from 1 to n_features")
     if not count_in(doc.get("n_objects"), 1, _MAX_ENTRIES):
