@@ -506,7 +506,7 @@ def test_encode_refuses_what_decode_would_refuse_and_accepts_numpy():
         encode(Envelope("a", 0, 0, WheelCommand(True, 0)))
     assert info.value.field == "body.left_steps_s"
     with pytest.raises(ValidationError):
-        encode(Envelope("a", 0, 0, DaemonStatus(DaemonState.READY, "\ud800")))
+        encode(Envelope("a", 0, 0, DaemonStatus(DaemonState.IDLE, "\ud800")))
     body_state = BodyState(0, 0, 0.0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 4, (0.0,) * 3, (0.0,) * 3)
     with pytest.raises(UnknownTypeError):
         encode(Envelope("a", 0, 0, body_state))

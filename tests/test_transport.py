@@ -79,7 +79,7 @@ def test_sequence_numbers_count_per_key():
     a.subscribe("onboard/**", got.append)
     for _ in range(3):
         a.publish(keys.hw_cmd("e1"), WheelCommand(100, -100))
-    a.publish(keys.status("e1"), DaemonStatus(DaemonState.READY, ""))
+    a.publish(keys.status("e1"), DaemonStatus(DaemonState.IDLE, ""))
     assert [(m.key.rsplit("/", 1)[1], m.envelope.seq) for m in got] == [
         ("cmd", 0),
         ("cmd", 1),
@@ -97,7 +97,7 @@ def test_delivery_order_is_breadth_first_and_depends_only_on_what_nodes_do():
         def relay(msg):
             trace.append(("b", msg.key, msg.envelope.seq))
             if msg.key == "sim/clock":
-                b.publish(keys.status("b"), DaemonStatus(DaemonState.READY, "tick"))
+                b.publish(keys.status("b"), DaemonStatus(DaemonState.IDLE, "tick"))
 
         b.subscribe("sim/clock", relay)
         c.subscribe("**", lambda m: trace.append(("c", m.key, m.envelope.seq)))

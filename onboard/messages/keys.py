@@ -13,11 +13,13 @@ onboard/<id>/map       ObjectMap          object-SLAM           the robot's daem
 onboard/<id>/status    DaemonStatus       the robot's daemon    other daemons, monitors
 onboard/<id>/alive     liveliness token   the robot's daemon    other daemons, monitors
 sim/clock              SimClockTick       the emulated world    every node on sim time
+sim/alive              liveliness token   the emulated world    daemons, onboard demo
 =====================  =================  ====================  ===========================
 
 In the emulation, sim_hw plays the hardware, the localisation and object-SLAM (it
 serves ground truth) and the world's clock. ``alive`` is a liveliness token, not a
-message: it exists while the daemon's session does, so peers notice a daemon that dies.
+message: it exists while the daemon's session does, so peers notice a daemon that dies;
+``sim/alive`` is the emulated world's.
 
 Build keys with the functions here (:func:`hw_cmd`, ... or :func:`robot_key`), never
 by formatting strings elsewhere; :func:`parse` takes a key apart and
@@ -52,6 +54,7 @@ __all__ = [
     "KEYS",
     "MAX_KEY_LENGTH",
     "ROOT",
+    "SIM_ALIVE",
     "SIM_CLOCK",
     "KeySpec",
     "ParsedKey",
@@ -74,6 +77,7 @@ __all__ = [
 
 ROOT = "onboard"
 SIM_CLOCK = "sim/clock"
+SIM_ALIVE = "sim/alive"
 MAX_KEY_LENGTH = 256
 #: Robot ids and node (sender) ids.
 ID_PATTERN = r"[a-z0-9][a-z0-9_-]{0,31}"
@@ -136,6 +140,7 @@ KEYS: tuple[KeySpec, ...] = (
         Topic.ALIVE,
     ),
     KeySpec(SIM_CLOCK, SimClockTick, "the emulated world", "every node on sim time"),
+    KeySpec(SIM_ALIVE, None, "the emulated world", "daemons, onboard demo"),
 )
 
 _BY_TOPIC = {k.topic: k for k in KEYS if k.topic is not None}

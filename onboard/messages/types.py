@@ -150,7 +150,9 @@ class MappedObject:
     object_id: str = field(metadata=spec(_OBJECT_ID, "the map's id of this object"))
     catalogue_id: str = field(
         metadata=spec(
-            Str(128), "the catalogue object it was identified as; empty if not identified"
+            Str(128),
+            "the object model it was identified as (an object id of the robot's object "
+            "models); empty if not identified",
         )
     )
     position_m: tuple[float, float, float] = field(
@@ -186,15 +188,16 @@ class SimClockTick:
 
 
 class DaemonState(enum.Enum):
-    """The daemon's lifecycle states."""
+    """The daemon's lifecycle states (``onboard.daemon.lifecycle`` has the transitions)."""
 
-    STARTING = "starting"
-    READY = "ready"
-    PLANNING = "planning"
-    EXECUTING = "executing"
-    STOPPING = "stopping"
-    STOPPED = "stopped"
-    FAILED = "failed"
+    STARTING = "starting"  # loading the models, opening the wire, waiting for a map
+    IDLE = "idle"  # the way to the goal is open (or nothing to do yet)
+    BLOCKED = "blocked"  # the fused map shows no passage wide enough to the goal
+    PLANNING = "planning"  # searching for pushes that clear the way (EBTTS)
+    EXECUTING = "executing"  # driving and pushing, push by push
+    CLEARED = "cleared"  # the way is open and the robot went on to its goal
+    FAILED = "failed"  # no plan clears the way, or a fault it cannot recover from
+    STOPPING = "stopping"  # shutting down: wheels stopped, recording being finished
 
 
 @message_type("onboard.DaemonStatus", wire=True)
