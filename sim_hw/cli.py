@@ -1,5 +1,5 @@
-"""The ``sim-hw`` command line: ``selftest``, ``dataset``, ``scenarios``, ``execute``
-(see README, "Commands"; the names are the user interface, scripts depend on them).
+"""The ``sim-hw`` command line: ``selftest``, ``dataset``, ``scenarios``, ``execute``,
+``serve`` (see README, "Commands"; the names are the user interface, scripts depend on them).
 Output and errors as :mod:`onboard.console` prints them."""
 
 from __future__ import annotations
@@ -207,6 +207,68 @@ def _cmd_execute(args: argparse.Namespace) -> int:
     return EXIT_PASSABLE if report.passable else EXIT_STILL_BLOCKED
 
 
+_DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from onboard.errors import ConfigError
+    from onboard.obstruction.plan import load_scene
+    from onboard.transport import TransportConfigError
+    from onboard.transport.zenoh import ZenohConfig
+    from sim_hw.scenarios import scenario, scenario_names
+    from sim_hw.serve import ServeConfig, Server, serve
+
+    if args.scenario in scenario_names():
+        scene = scenario(args.scenario)
+    else:
+        scene = load_scene(args.scenario)
+    config = ServeConfig(
+        robots=args.robots,
+        seed=args.seed,
+        sensing_range_m=args.sensing_range_m,
+        lockstep=args.lockstep,
+        lockstep_timeout_s=args.lockstep_timeout_s,
+        speed=args.speed if args.speed != 0 else None,
+        duration_s=args.duration_s,
+    )
+    listen = tuple(args.listen or ())
+    connect = tuple(args.connect or ())
+    if not listen and not connect:
+        listen = (_DEFAULT_LISTEN,)
+    try:
+        network = ZenohConfig(listen=listen, connect=connect)
+    except TransportConfigError as exc:
+        raise ConfigError(
+            f"{exc.value!r} {exc.rule}", subject=f"--{exc.field}", hint=exc.hint
+        ) from None
+
+    def started(server: Server) -> None:
+        where = ", ".join(
+            [f"listening on {e}" for e in listen] + [f"connecting to {e}" for e in connect]
+        )
+        pace = "as fast as it steps" if config.speed is None else f"{config.speed:g}x real time"
+        n = len(server.ids)
+        print(
+            f"sim-hw serve: {scene.name}, {n} robot{'s' if n > 1 else ''} "
+            f"({', '.join(server.ids)}), {where}, {pace}"
+            + (", lockstep" if config.lockstep else ""),
+            file=sys.stderr,
+            flush=True,
+        )
+
+    summary = serve(scene, config, network, on_started=started)
+    if args.json:
+        emit_json(summary.to_dict())
+    else:
+        print(
+            f"{summary.scenario}: {summary.periods} periods, sim time {summary.sim_time_s:g} s, "
+            f"{summary.step_ms_mean:.2f} ms per period; published {summary.published}, "
+            f"received {summary.received}, rejected {summary.rejected}"
+            + (f", {summary.lockstep_timeouts} lockstep timeouts" if config.lockstep else "")
+        )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sim-hw",
@@ -324,6 +386,79 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--plan", required=True, metavar="PLAN.json", help="from onboard plan --out")
     ex.add_argument("--json", action="store_true", help="one JSON document on stdout")
     ex.set_defaults(func=_cmd_execute)
+
+    sv = cmds.add_parser(
+        "serve",
+        help="serve the emulated world on zenoh for the onboard daemons",
+        description="Build the scenario with N emulated e-pucks and serve it on zenoh: per "
+        "robot it applies the WheelCommands of onboard/<id>/hw/cmd and publishes hw/state "
+        "and pose (20 Hz) and map (5 Hz), then sim/clock, every 50 ms of sim time; it "
+        "declares sim/alive while serving. Poses and maps are the ground truth with seeded "
+        "Gaussian noise. Stops on SIGTERM or SIGINT (wheels zeroed, exit status 0) or after "
+        "--duration-s; exit status 2 for a bad input (scenario, robots, endpoint, port).",
+        epilog="example: sim-hw serve --scenario two-boxes --robots 3 --speed 5 --lockstep",
+    )
+    sv.add_argument("--scenario", required=True, help="scenario name or scene JSON file")
+    sv.add_argument(
+        "--robots",
+        type=int,
+        required=True,
+        metavar="N",
+        help="robots epuck-01..N, at the scene's first N start poses",
+    )
+    sv.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="at most X times real time (default 1; 0: as fast as it steps)",
+    )
+    sv.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="before each period, wait for a command on the last tick from every robot "
+        "whose daemon is alive",
+    )
+    sv.add_argument(
+        "--lockstep-timeout-s",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="longest lockstep wait, wall seconds (default 1)",
+    )
+    sv.add_argument(
+        "--listen",
+        nargs="+",
+        action="extend",
+        metavar="ENDPOINT",
+        help=f"zenoh endpoints to listen on (default {_DEFAULT_LISTEN} unless --connect)",
+    )
+    sv.add_argument(
+        "--connect",
+        nargs="+",
+        action="extend",
+        metavar="ENDPOINT",
+        help="zenoh peers to connect to",
+    )
+    sv.add_argument(
+        "--seed", type=int, default=0, metavar="K", help="noise seed, 0 or more (default 0)"
+    )
+    sv.add_argument(
+        "--sensing-range-m",
+        type=float,
+        default=0.6,
+        metavar="R",
+        help="an object is mapped when its footprint comes within R of the robot (default 0.6)",
+    )
+    sv.add_argument(
+        "--duration-s",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop after S seconds of sim time (default: until SIGTERM or SIGINT)",
+    )
+    sv.add_argument("--json", action="store_true", help="a JSON summary on stdout at the end")
+    sv.set_defaults(func=_cmd_serve)
     return parser
 
 
