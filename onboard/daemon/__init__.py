@@ -1,0 +1,1 @@
+"""The onboard daemon: one long-running process per robot."""
