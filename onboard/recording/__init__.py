@@ -4,7 +4,11 @@
 * :class:`RotatingRecorder` — a numbered series of files for long runs, rotated by size
   and by duration (:mod:`~onboard.recording.rotating`);
 * :func:`read_messages`, :func:`read_info` — reading, without trusting a summary
-  section to exist (:mod:`~onboard.recording.reader`).
+  section to exist (:mod:`~onboard.recording.reader`);
+* :class:`FoxgloveChannels` — the scene, the robots' frames and log lines as
+  Foxglove's own message types (:mod:`~onboard.recording.foxglove`);
+* :func:`recover` — a complete copy of a recording whose writer died
+  (:mod:`~onboard.recording.recover`).
 
 Payloads are msgpack described by a JSON Schema (schema encoding ``jsonschema``); times
 are integer nanoseconds from the caller's clock, so the same inputs give byte-identical
@@ -21,6 +25,7 @@ from onboard.recording.errors import (
     SchemaConflictError,
     UnknownTopicError,
 )
+from onboard.recording.foxglove import FoxgloveChannels
 from onboard.recording.reader import (
     RecordedChannel,
     RecordedMessage,
@@ -29,12 +34,14 @@ from onboard.recording.reader import (
     read_info,
     read_messages,
 )
+from onboard.recording.recover import RecoveryReport, recover
 from onboard.recording.rotating import RotatingRecorder
 from onboard.recording.writer import ChannelSpec, McapRecorder, Recorder
 
 __all__ = [
     "ChannelConflictError",
     "ChannelSpec",
+    "FoxgloveChannels",
     "McapRecorder",
     "RecordedChannel",
     "RecordedMessage",
@@ -46,9 +53,11 @@ __all__ = [
     "RecordingInfo",
     "RecordingTruncatedError",
     "RecordingValueError",
+    "RecoveryReport",
     "RotatingRecorder",
     "SchemaConflictError",
     "UnknownTopicError",
     "read_info",
     "read_messages",
+    "recover",
 ]
