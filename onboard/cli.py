@@ -35,6 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_recall(commands)
     _add_plan(commands)
+    from onboard.daemon.commands import register as add_daemon_commands
+
+    add_daemon_commands(commands)
 
     bench = commands.add_parser(
         "bench",

@@ -524,7 +524,9 @@ def test_encoding_is_deterministic_and_in_field_order():
     assert encode(env) == encode(env)
     raw = msgpack.unpackb(encode(env), raw=False)
     assert list(raw) == ["v", "type", "sender", "seq", "stamp_ns", "body"]
-    assert raw["body"] == {"state": "planning", "detail": "scene 3"}
+    fields = ["state", "detail", "utility", "at_goal", "plans", "pushes", "replans"]
+    assert list(raw["body"]) == fields
+    assert raw["body"]["state"] == "planning" and raw["body"]["detail"] == "scene 3"
     assert decode(encode(env)).body.state is DaemonState.PLANNING
 
 

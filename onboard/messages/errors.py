@@ -12,11 +12,18 @@ from __future__ import annotations
 from onboard.errors import OnboardError
 
 __all__ = [
+    "ClockJumpError",
     "DecodeError",
+    "FutureMessageError",
     "KeyExprError",
     "MessageError",
+    "OtherRobotError",
+    "OverloadError",
     "OversizeError",
+    "RefusedError",
+    "StaleMessageError",
     "UnexpectedTypeError",
+    "UnknownObjectError",
     "UnknownTypeError",
     "ValidationError",
     "VersionError",
@@ -98,3 +105,37 @@ class KeyExprError(OnboardError):
         self.key = key
         self.rule = rule
         super().__init__(rule, subject=short_repr(key))
+
+
+class RefusedError(MessageError):
+    """A well-formed message the receiver refuses for what only it can judge (its
+    clock, its robot, the object models it knows); the subclass says why."""
+
+    def __init__(self, key: str, reason: str) -> None:
+        self.key = key
+        self.reason = reason
+        super().__init__(reason, subject=short_repr(key))
+
+
+class StaleMessageError(RefusedError):
+    """Stamped longer ago than the receiver accepts."""
+
+
+class FutureMessageError(RefusedError):
+    """Stamped further ahead of the receiver's clock than it accepts."""
+
+
+class ClockJumpError(RefusedError):
+    """A clock message that jumps further ahead than any emulated world steps."""
+
+
+class OtherRobotError(RefusedError):
+    """A message on another robot's key where only the receiver's own is meant."""
+
+
+class UnknownObjectError(RefusedError):
+    """A map object identified as a model the robot does not know."""
+
+
+class OverloadError(RefusedError):
+    """Dropped unprocessed: the receiver's input queue was full."""

@@ -207,6 +207,16 @@ class DaemonStatus:
 
     state: DaemonState = field(metadata=spec(Choice(DaemonState), "lifecycle state"))
     detail: str = field(metadata=spec(Str(256), "what it is doing or why it failed"))
+    utility: float = field(
+        default=0.0,
+        metadata=spec(
+            Float(0.0, 1000.0), "widest passage to the goal on the fused map ÷ robot width"
+        ),
+    )
+    at_goal: bool = field(default=False, metadata=spec(Bool(), "the robot is in its goal region"))
+    plans: int = field(default=0, metadata=spec(_COUNT, "searches run since the start"))
+    pushes: int = field(default=0, metadata=spec(_COUNT, "pushes executed since the start"))
+    replans: int = field(default=0, metadata=spec(_COUNT, "replans since the start"))
 
 
 # -- recording messages: the interaction dataset ---------------------------------------

@@ -173,18 +173,16 @@ class RecordedTransport:
         callback: MessageCallback,
         *,
         on_reject: RejectCallback | None = None,
+        record_accepted: bool = True,
     ) -> Handle:
+        """As :meth:`Transport.subscribe`, recording what arrives. With
+        ``record_accepted=False`` accepted messages are left for the caller to record
+        with :meth:`record_accepted` — when it processes them, so that the recording
+        holds them in the order they were acted on (a daemon that queues its input)."""
+
         def accepted(msg: Received) -> None:
-            self._guarded(
-                self._record,
-                in_topic(msg.key),
-                msg.key,
-                "in",
-                "accepted",
-                msg.received_ns,
-                msg.data,
-                msg.envelope.stamp_ns,
-            )
+            if record_accepted:
+                self.record_accepted(msg)
             callback(msg)
 
         def rejected(msg: Rejected) -> None:
@@ -193,6 +191,24 @@ class RecordedTransport:
                 on_reject(msg)
 
         return self.inner.subscribe(key_expr, accepted, on_reject=rejected)
+
+    def record_accepted(self, msg: Received) -> None:
+        """Record an accepted message on ``/in/<key>`` (see :meth:`subscribe`)."""
+        self._guarded(
+            self._record,
+            in_topic(msg.key),
+            msg.key,
+            "in",
+            "accepted",
+            msg.received_ns,
+            msg.data,
+            msg.envelope.stamp_ns,
+        )
+
+    def record_rejection(self, msg: Rejected) -> None:
+        """Record a message refused after the transport accepted it (by the receiver's
+        own checks): its bytes on ``/rejected/<key>``, why on ``/rejections``."""
+        self._guarded(self._record_rejection, msg)
 
     def declare_token(self, key: str) -> Handle:
         return self.inner.declare_token(key)

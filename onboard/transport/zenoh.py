@@ -18,7 +18,7 @@ import json
 import re
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import zenoh
@@ -85,6 +85,11 @@ class ZenohConfig:
     gossip_scouting: bool = False
     shared_memory: bool = False
     tls: TlsConfig | None = None
+    #: zenoh's user/password authentication: this node's credentials, and (to check
+    #: the peers that connect to it) a file of ``user:password`` lines.
+    user: str = ""
+    password: str = field(default="", repr=False)
+    credentials_file: str = ""
 
     @classmethod
     def loopback(cls, listen_port: int | None, connect_ports: tuple[int, ...] = ()) -> ZenohConfig:
@@ -109,6 +114,8 @@ class ZenohConfig:
             raise TransportConfigError(
                 "connect", self.connect, "must name the router, and a client does not listen"
             )
+        if bool(self.user) != bool(self.password):
+            raise TransportConfigError("user", self.user, "needs a password, and a password a user")
         tls = self.tls or TlsConfig()
         if any(ep.split("/", 1)[0] in _SECURE for ep in self.listen) and not (
             tls.listen_certificate and tls.listen_private_key
@@ -137,6 +144,11 @@ class ZenohConfig:
         }
         if self.tls is not None:
             out.update(self.tls.settings())
+        if self.user:
+            out["transport/auth/usrpwd/user"] = self.user
+            out["transport/auth/usrpwd/password"] = self.password
+        if self.credentials_file:
+            out["transport/auth/usrpwd/dictionary_file"] = self.credentials_file
         return out
 
 

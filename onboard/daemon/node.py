@@ -1,0 +1,671 @@
+"""The daemon's logic: from received messages to decisions, wheel commands and status.
+
+:class:`DaemonLogic` is everything the daemon decides, with no thread, socket or file
+of its own: it is handed each accepted message (:meth:`DaemonLogic.on_message`) and,
+on the system clock, each control tick (:meth:`DaemonLogic.on_tick`), in the order the
+daemon processed them, and answers through an :class:`Outputs` (publish a message,
+record a decision, refuse a message). Its only clock is the one these inputs carry, and
+every search it runs is seeded and its iteration count recorded, so that feeding the
+recorded inputs back (``onboard replay``) gives the same decisions and plans.
+
+The loop, one control tick every 50 ms of the daemon's clock (``sim/clock`` on sim
+time):
+
+1. **starting** until the pose, the hardware state and two maps have arrived;
+2. the fused map (:mod:`onboard.fusion`: a Kalman filter per object) gives the scene:
+   the arena of the configured world, the objects where they are believed to be, the
+   robot where localisation puts it. Its widest-path utility (passage width ÷ robot
+   width, thesis §3.1) below 1 is **blocked**, else **idle**: the robot drives to the
+   centre of its goal region along a collision-free path;
+3. blocked: **planning** — EBTTS in the imagination within the time budget, recalling
+   from the experience memory (TTS and UCT by configuration), and the state after each
+   planned push imagined again for the comparison below;
+4. **executing**, push by push with the push executor (approach planned from the fused
+   map, face, push); after each push the world settles (``execution.settle_s``) and the
+   fused map is compared with the state the plan imagined: an object farther than
+   ``execution.replan_distance_m`` or turned more than ``execution.replan_yaw_deg``
+   from it makes the daemon **replan** from what it observes (at most
+   ``execution.max_replans`` times);
+5. when the plan is done and the way is open: **cleared** — the scene as it was found
+   and the plan that cleared it are offered to the experience memory, which is saved
+   (merged into the file, atomically), and the robot drives on to its goal. A plan that
+   leaves the way blocked is replanned; with no replans left, or no plan at all, the
+   daemon **fails** (wheels stopped; it keeps publishing its status).
+
+Messages are checked here for what only the daemon can judge (the transport checked
+their form): stamps too far ahead of or behind its clock, a pose or map of another
+robot, a map object whose model the robot does not know, a clock that jumps ahead.
+Each is refused through :meth:`Outputs.reject` (counted and recorded), never fatal.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from onboard.clock import ns_from_s
+from onboard.control import CONTROL_PERIOD_S, Approach, FollowPath, PushExecutor, Status
+from onboard.daemon.config import DaemonConfig
+from onboard.daemon.remote import RemoteEPuck
+from onboard.epuck import EPuckSpec
+from onboard.fusion import ObjectTracker
+from onboard.geometry import Pose2D
+from onboard.messages import keys
+from onboard.messages.envelope import Envelope
+from onboard.messages.errors import (
+    ClockJumpError,
+    FutureMessageError,
+    OtherRobotError,
+    RefusedError,
+    StaleMessageError,
+    UnknownObjectError,
+)
+from onboard.messages.types import (
+    DaemonState,
+    DaemonStatus,
+    HardwareState,
+    MappedObject,
+    ObjectMap,
+    PoseEstimate,
+    SimClockTick,
+)
+from onboard.obstruction.actions import PushAction
+from onboard.obstruction.experience import ExperienceMemory
+from onboard.obstruction.imagination import Imagination, ImaginedState
+from onboard.obstruction.plan import describe_push
+from onboard.obstruction.session import PlanningSession, PlanRequest, PlanResult
+from onboard.obstruction.world import ObstructionScene, PlacedObject
+
+__all__ = ["DaemonLogic", "Outputs", "PlanBudget"]
+
+_NS = 1_000_000_000
+STATUS_PERIOD_S = 1.0
+_BLOCKAGE_CHECK_S = 0.5  # how often the way is judged again while idle
+_MAPS_TO_START = 2
+_GOAL_TOLERANCE_M = 0.03
+
+
+class Outputs(Protocol):
+    """Where the logic's effects go: the wire and the recording (or, in a replay, a
+    list to compare)."""
+
+    def publish(self, key: str, body: Any) -> None: ...
+
+    def decide(self, kind: str, t_ns: int, doc: dict[str, Any]) -> None: ...
+
+    def reject(self, key: str, t_ns: int, error: RefusedError) -> None: ...
+
+
+@dataclass(frozen=True)
+class PlanBudget:
+    """The budget of one search: live, the configured time and iterations; in a replay,
+    exactly the iterations the recorded search ran."""
+
+    budget_s: float | None
+    iterations: int | None
+
+
+def _yaw_of(q: tuple[float, float, float, float]) -> float:
+    x, y, z, w = q
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _angle_diff(a: float, b: float) -> float:
+    return abs((a - b + math.pi) % (2.0 * math.pi) - math.pi)
+
+
+class _MapWorld:
+    """The executor's world model on the robot: the fused map, the localised robot."""
+
+    def __init__(self, logic: DaemonLogic, scene: ObstructionScene) -> None:
+        self.logic = logic
+        self.geometry = Imagination(scene, robot=logic.spec)  # never opened: geometry only
+
+    def approach(self, push: PushAction) -> Approach:
+        state = self.logic.fused_state(self.geometry.scene)
+        target, reach = self.geometry.approach(state, push, with_path=True)
+        path = None
+        if reach.path is not None:
+            path = tuple((float(x), float(y)) for x, y in np.asarray(reach.path, dtype=float))
+        return Approach(target, bool(reach.reachable), path)
+
+    def utility(self) -> float:
+        return self.geometry.utility(self.logic.fused_state(self.geometry.scene)).score
+
+
+@dataclass
+class _Plan:
+    index: int
+    result: PlanResult
+    scene: ObstructionScene
+    predicted: list[ImaginedState]  # the state after each push, as imagined
+    world: _MapWorld
+    next_push: int = 0
+
+
+class DaemonLogic:
+    """The daemon's decisions (see the module docstring). ``template`` gives the arena
+    and the object models; ``memory`` is the experience memory recalled from and
+    remembered into (saved by ``save_memory``); ``budget_of(k)`` the budget of the k-th
+    search (replays give the recorded iterations)."""
+
+    def __init__(
+        self,
+        config: DaemonConfig,
+        template: ObstructionScene,
+        session: PlanningSession,
+        outputs: Outputs,
+        *,
+        spec: EPuckSpec,
+        memory: ExperienceMemory | None = None,
+        save_memory: Callable[[ExperienceMemory], tuple[str, ...]] | None = None,
+        budget_of: Callable[[int], PlanBudget] | None = None,
+        on_time: Callable[[int], None] | None = None,
+    ) -> None:
+        self.config = config
+        self._on_time = on_time or (lambda t_ns: None)
+        self.robot_id = config.robot.id
+        self.template = template
+        self.session = session
+        self.out = outputs
+        self.spec = spec
+        self.memory = memory
+        self._save_memory = save_memory
+        p = config.planning
+        live = PlanBudget(p.budget_s, p.iterations or None)
+        self._budget_of = budget_of or (lambda k: live)
+        self.models = {o.spec.object_id: o.spec for o in template.objects}
+        self.hw = RemoteEPuck(spec)
+        self.tracker = ObjectTracker()
+        self.evaluator = Imagination(template, robot=spec).evaluator
+        self.state = DaemonState.STARTING
+        self.detail = "waiting for the pose, the hardware state and the map"
+        self.now_ns: int | None = None
+        self._last_tick_ns: int | None = None
+        self._last_status_ns: int | None = None
+        self._maps = 0
+        self._utility = 0.0
+        self._last_check_ns: int | None = None
+        self._last_drive_try_ns: int | None = None
+        self._plan: _Plan | None = None
+        self._executor: PushExecutor | None = None
+        self._settle_until_ns: int | None = None
+        self._drive: FollowPath | None = None
+        self._drive_outcome: Status | None = None
+        self._cleared_scene: tuple[PlanResult, ObstructionScene] | None = None
+        self.plans = 0
+        self.pushes = 0
+        self.replans = 0
+
+    # -- inputs ---------------------------------------------------------------------------
+    def on_message(self, key: str, envelope: Envelope, received_ns: int) -> None:
+        """Handle one accepted message (the transport validated its form)."""
+        body = envelope.body
+        if isinstance(body, SimClockTick):
+            self._on_clock(key, body, received_ns)
+            return
+        now = self.now_ns
+        if now is not None:
+            w = self.config.wire
+            if envelope.stamp_ns > now + ns_from_s(w.max_future_s):
+                self.out.reject(key, now, FutureMessageError(key, "stamped ahead of the clock"))
+                return
+            if envelope.stamp_ns < now - ns_from_s(w.max_age_s):
+                self.out.reject(key, now, StaleMessageError(key, "stamped too long ago"))
+                return
+        t = received_ns if now is None else now
+        parsed = keys.parse(key)
+        if parsed.robot_id != self.robot_id and not isinstance(body, PoseEstimate):
+            self.out.reject(key, t, OtherRobotError(key, f"not for {self.robot_id}"))
+            return
+        if isinstance(body, HardwareState):
+            self.hw.observe_state(body)
+        elif isinstance(body, PoseEstimate):
+            if parsed.robot_id == self.robot_id:
+                self.hw.observe_pose(body)
+        elif isinstance(body, ObjectMap):
+            self._on_map(key, body, t)
+        if self.config.clock.source == "system" and now is None:
+            self.now_ns = received_ns
+            self._on_time(received_ns)
+
+    def on_tick(self, now_ns: int) -> None:
+        """A control tick on the system clock (on sim time, ``sim/clock`` ticks)."""
+        if self.now_ns is not None and now_ns < self.now_ns:
+            return
+        self.now_ns = now_ns
+        self._on_time(now_ns)
+        self._control()
+
+    def _on_clock(self, key: str, tick: SimClockTick, received_ns: int) -> None:
+        if self.config.clock.source != "sim":
+            return
+        now = self.now_ns
+        if now is not None and tick.sim_time_ns > now + ns_from_s(60.0):
+            self.out.reject(key, now, ClockJumpError(key, "the clock jumps more than 60 s ahead"))
+            return
+        if now is not None and tick.sim_time_ns <= now:
+            return  # late or repeated
+        self.now_ns = tick.sim_time_ns
+        self._on_time(tick.sim_time_ns)  # what is published from here on is stamped now
+        if (
+            self._last_tick_ns is None
+            or tick.sim_time_ns - self._last_tick_ns >= ns_from_s(CONTROL_PERIOD_S) - 1000
+        ):
+            self._control()
+
+    def _on_map(self, key: str, m: ObjectMap, t_ns: int) -> None:
+        known: list[MappedObject] = []
+        for o in m.objects:
+            if o.catalogue_id not in self.models:
+                why = f"no object model {o.catalogue_id!r} ({o.object_id})"
+                self.out.reject(key, t_ns, UnknownObjectError(key, why))
+                continue
+            known.append(o)
+        self.tracker.observe(ObjectMap(tuple(known)), t_ns / _NS)
+        self._maps += 1
+
+    # -- the control tick -----------------------------------------------------------------
+    @property
+    def now_s(self) -> float:
+        return (self.now_ns or 0) / _NS
+
+    def _control(self) -> None:
+        self._last_tick_ns = self.now_ns
+        s = self.state
+        if s is DaemonState.STARTING:
+            if self.hw.has_pose and self.hw.has_state and self._maps >= _MAPS_TO_START:
+                self._judge_way()
+        elif s is DaemonState.IDLE:
+            self._drive_to_goal()
+            if self._check_due():
+                self._judge_way()
+        elif s is DaemonState.BLOCKED:
+            self._start_plan()
+        elif s is DaemonState.EXECUTING:
+            self._execute()
+        elif s is DaemonState.CLEARED:
+            self._drive_to_goal()
+            if self._check_due() and not self.at_goal():
+                self._judge_way()  # objects come into view as the robot goes on
+        elif s is DaemonState.FAILED:
+            self.hw.set_wheel_speeds(0, 0)
+        self.out.publish(keys.hw_cmd(self.robot_id), self.hw.command())
+        self._maybe_status()
+
+    def _check_due(self) -> bool:
+        due = self._last_check_ns is None or (self.now_ns or 0) - self._last_check_ns >= ns_from_s(
+            _BLOCKAGE_CHECK_S
+        )
+        return due
+
+    # -- judging the way ------------------------------------------------------------------
+    def fused_objects(self) -> list[PlacedObject]:
+        """The objects of the fused map, in object id order, as placed objects."""
+        out = []
+        for e in self.tracker.estimates(self.now_s):
+            out.append(PlacedObject(self.models[e.catalogue_id], e.position_m, e.orientation_xyzw))
+        return out
+
+    def fused_state(self, scene: ObstructionScene) -> ImaginedState:
+        """``scene``'s objects where the fused map has them now (the scene's pose for an
+        object the map lost), and the robot where localisation puts it."""
+        by_id = {e.object_id: e for e in self.tracker.estimates(self.now_s)}
+        positions, orientations = [], []
+        for o in scene.objects:
+            e = by_id.get(o.spec.object_id)
+            positions.append(tuple(e.position_m) if e else tuple(o.position_m))
+            orientations.append(tuple(e.orientation_xyzw) if e else tuple(o.orientation_xyzw))
+        return ImaginedState(tuple(positions), tuple(orientations), self.hw.pose())  # type: ignore[arg-type]
+
+    def observed_scene(self, name: str) -> ObstructionScene:
+        return ObstructionScene(
+            name,
+            self.template.arena,
+            tuple(self.fused_objects()),
+            (self.hw.pose(),),
+            f"{self.robot_id}'s fused map at {self.now_s:.2f} s",
+        )
+
+    def _way_utility(self) -> float:
+        polys = [o.footprint() for o in self.fused_objects()]
+        return float(self.evaluator.widest_path(polys).score)
+
+    def _judge_way(self) -> None:
+        self._last_check_ns = self.now_ns
+        self._utility = u = self._way_utility()
+        if u >= 1.0:
+            if self.state is DaemonState.STARTING:
+                self._set_state(DaemonState.IDLE, f"the way is open (utility {u:.2f})")
+        else:
+            self.hw.set_wheel_speeds(0, 0)
+            self._drive = None
+            self._drive_outcome = None
+            self._set_state(DaemonState.BLOCKED, f"the way is blocked (utility {u:.2f})")
+            self.out.decide(
+                "blockage",
+                self._t(),
+                {
+                    "utility": round(u, 4),
+                    "objects": [o.spec.object_id for o in self.fused_objects()],
+                },
+            )
+
+    # -- planning -------------------------------------------------------------------------
+    def _start_plan(self) -> None:
+        k = self.plans
+        self._set_state(DaemonState.PLANNING, f"search {k + 1}")
+        self._maybe_status(force=True)
+        scene = self.observed_scene(f"{self.robot_id}-{k}")
+        p = self.config.planning
+        budget = self._budget_of(k)
+        use_memory = p.algo == "ebtts" and self.memory is not None
+        request = PlanRequest(
+            scene=scene,
+            algo=p.algo if (p.algo != "ebtts" or use_memory) else "tts",
+            budget_s=budget.budget_s,
+            iterations=budget.iterations,
+            seed=p.seed + k,
+            budget_m=p.budget_m,
+            stop_on_goal=p.stop_on_goal,
+            memory=self.memory if use_memory else None,
+            min_recall_q=p.min_recall_q,
+            include_tree=p.remember and self.memory is not None,
+        )
+        result = self.session.plan(request)
+        self.plans += 1
+        predicted = []
+        with Imagination(scene, robot=self.spec) as im:
+            state = result.initial_state
+            for a in result.actions:
+                state = im.push(state, a).state
+                predicted.append(state)
+        doc = {
+            "index": k,
+            "algo": request.algo,
+            "seed": request.seed,
+            "iterations": result.stats.iterations,
+            "budget_s": budget.budget_s,
+            "reaches_goal": result.reaches_goal,
+            "initial_utility": round(result.initial_utility, 4),
+            "predicted_utility": round(result.predicted_utility, 4),
+            "actions": [
+                {
+                    "name": a.name,
+                    "object_id": scene.objects[a.object_index].spec.object_id,
+                    "says": describe_push(a, scene.objects[a.object_index].spec.object_id),
+                }
+                for a in result.actions
+            ],
+            "imagined_pushes": result.imagined_pushes,
+            "scene_sha256": scene.fingerprint(),
+            "scene": scene.to_dict(),
+            "stopped_by": result.stats.stopped_by,
+        }
+        if result.recall is not None:
+            self.out.decide("recall", self._t(), {"index": k, **result.recall.to_dict()})
+        self.out.decide(
+            "search",
+            self._t(),
+            {"index": k, "wall_s": round(result.wall_s, 3), **result.stats.to_json()},
+        )
+        self.out.decide("plan", self._t(), doc)
+        if not result.actions or result.predicted_utility <= result.initial_utility:
+            self.hw.set_wheel_speeds(0, 0)
+            self._set_state(DaemonState.FAILED, "no plan opens the way")
+            return
+        self._plan = _Plan(k, result, scene, predicted, _MapWorld(self, scene))
+        if self._cleared_scene is None:
+            self._cleared_scene = (result, scene)  # the scene as found: what is remembered
+        self._begin_push()
+
+    def _begin_push(self) -> None:
+        plan = self._plan
+        assert plan is not None
+        push = plan.result.actions[plan.next_push]
+        self._executor = PushExecutor(self.hw, plan.world, [push])
+        oid = plan.scene.objects[push.object_index].spec.object_id
+        self._set_state(
+            DaemonState.EXECUTING,
+            f"push {plan.next_push + 1}/{len(plan.result.actions)}: {describe_push(push, oid)}",
+        )
+
+    def _execute(self) -> None:
+        plan = self._plan
+        assert plan is not None
+        if self._settle_until_ns is not None:
+            if (self.now_ns or 0) < self._settle_until_ns:
+                return
+            self._settle_until_ns = None
+            self._after_push()
+            return
+        assert self._executor is not None
+        if self._executor.tick(self.now_s) is Status.RUNNING:
+            return
+        self._executor.stop()
+        self.pushes += 1
+        self._settle_until_ns = (self.now_ns or 0) + ns_from_s(self.config.execution.settle_s)
+
+    def _after_push(self) -> None:
+        plan = self._plan
+        assert plan is not None and self._executor is not None
+        record = self._executor.records[-1]
+        k = plan.next_push
+        imagined = plan.predicted[k]
+        observed = self.fused_state(plan.scene)
+        drift_m = max(
+            (
+                math.dist(a[:2], b[:2])
+                for a, b in zip(imagined.positions_m, observed.positions_m, strict=True)
+            ),
+            default=0.0,
+        )
+        drift_rad = max(
+            (_angle_diff(_yaw_of(a), _yaw_of(b))
+             for a, b in zip(imagined.orientations_xyzw, observed.orientations_xyzw, strict=True)),
+            default=0.0,
+        )  # fmt: skip
+        u = plan.world.utility()  # of the plan's objects
+        self._utility = way = self._way_utility()  # of every object the map holds now
+        ex = self.config.execution
+        diverged = drift_m > ex.replan_distance_m or drift_rad > math.radians(ex.replan_yaw_deg)
+        self.out.decide(
+            "push",
+            self._t(),
+            {
+                "plan": plan.index,
+                "push": k,
+                "action": plan.result.actions[k].name,
+                **record.to_dict(),
+                "imagined": _state_doc(imagined),
+                "observed": _state_doc(observed),
+                "drift_m": round(drift_m, 4),
+                "drift_deg": round(math.degrees(drift_rad), 2),
+                "utility": round(u, 4),
+                "way_utility": round(way, 4),
+                "diverged": diverged,
+            },
+        )
+        plan.next_push += 1
+        done = plan.next_push >= len(plan.result.actions)
+        if way >= 1.0 and (done or diverged):
+            self._cleared()
+        elif diverged or done:
+            why = (
+                "the objects are not where the plan imagined them"
+                if diverged
+                else ("the plan is done and the way is still blocked")
+            )
+            if self.replans >= ex.max_replans:
+                self.hw.set_wheel_speeds(0, 0)
+                self._set_state(DaemonState.FAILED, f"{why}; no replans left")
+                return
+            self.replans += 1
+            self.out.decide("replan", self._t(), {"plan": plan.index, "after_push": k, "why": why})
+            self._plan = None
+            self._executor = None
+            self._set_state(DaemonState.BLOCKED, why)
+        else:
+            self._begin_push()
+
+    def _cleared(self) -> None:
+        self._plan = None
+        self._executor = None
+        remembered: list[str] = []
+        first = self._cleared_scene
+        if first is not None and self.config.planning.remember and self.memory is not None:
+            result, scene = first
+            if result.reaches_goal and result.tree is not None:
+                from onboard.obstruction.ebtts import remember_plan
+
+                remembered = remember_plan(
+                    self.memory,
+                    scene,
+                    result.tree,
+                    result.actions,
+                    self.session.rrvs,  # type: ignore[arg-type]
+                    reaches_goal=True,
+                    memory_id=f"{self.robot_id}-{scene.fingerprint()[:12]}",
+                )
+                if remembered and self._save_memory is not None:
+                    remembered = list(self._save_memory(self.memory))
+        self._cleared_scene = None
+        self.out.decide(
+            "cleared",
+            self._t(),
+            {"utility": round(self._utility, 4), "pushes": self.pushes, "replans": self.replans,
+             "plans": self.plans, "remembered": remembered},
+        )  # fmt: skip
+        self._set_state(DaemonState.CLEARED, f"the way is open (utility {self._utility:.2f})")
+
+    # -- driving to the goal ----------------------------------------------------------------
+    def at_goal(self) -> bool:
+        pose = self.hw.pose()
+        x0, x1, y0, y1 = self.template.arena.goal
+        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+        return math.hypot(pose.x_m - cx, pose.y_m - cy) <= _GOAL_TOLERANCE_M or (
+            x0 <= pose.x_m <= x1 and y0 <= pose.y_m <= y1 and self._drive_outcome is Status.SUCCESS
+        )  # fmt: skip
+
+    def _goal_points(self) -> list[tuple[float, float]]:
+        """Where in the goal region to drive: its centre first, then the points of a
+        5 × 5 grid inside it by distance from the centre (an object pushed into the goal
+        region may lie on its centre)."""
+        x0, x1, y0, y1 = self.template.arena.goal
+        r = self.spec.body_radius_m
+        xs = np.linspace(x0 + r, x1 - r, 5) if x1 - x0 > 2 * r else np.array([(x0 + x1) / 2])
+        ys = np.linspace(y0 + r, y1 - r, 5) if y1 - y0 > 2 * r else np.array([(y0 + y1) / 2])
+        c = ((x0 + x1) / 2, (y0 + y1) / 2)
+        grid = sorted(((float(x), float(y)) for x in xs for y in ys), key=lambda p: math.dist(p, c))
+        return [c, *grid]
+
+    def _drive_to_goal(self) -> None:
+        if self._drive is None:
+            now = self.now_ns or 0
+            if self._last_drive_try_ns is not None and now - self._last_drive_try_ns < ns_from_s(
+                _BLOCKAGE_CHECK_S
+            ):
+                return
+            self._last_drive_try_ns = now
+            pose = self.hw.pose()
+            polys = [o.footprint() for o in self.fused_objects()]
+            goal, reach = (0.0, 0.0), None
+            for goal in self._goal_points():
+                # After a push the robot touches the object it pushed: start from the
+                # nearest free cell within 3 cm, as the imagination's approaches do.
+                reach = self.evaluator.reachable(
+                    polys, (pose.x_m, pose.y_m), goal, snap_m=0.03, with_path=True
+                )
+                if reach.reachable and reach.path is not None:
+                    break
+            if reach is None or not reach.reachable or reach.path is None:
+                self.hw.set_wheel_speeds(0, 0)
+                if self.detail != "the goal cannot be reached from here":
+                    self.detail = "the goal cannot be reached from here"
+                    self.out.decide("drive", self._t(), {"to": list(goal), "reachable": False})
+                return
+            self._drive = FollowPath(
+                self.hw, np.asarray(reach.path, dtype=float), name="to the goal"
+            )
+            self.out.decide(
+                "drive",
+                self._t(),
+                {"to": [round(goal[0], 4), round(goal[1], 4)], "reachable": True,
+                 "length_m": round(float(reach.length_m), 4)},
+            )  # fmt: skip
+        if self._drive_outcome is None:
+            status = self._drive.tick(self.now_s)
+            if status is not Status.RUNNING:
+                self._drive.stop()
+                self.hw.set_wheel_speeds(0, 0)
+                self._drive_outcome = status
+                if status is Status.SUCCESS:
+                    self.detail = "at the goal"
+                    self.out.decide("arrived", self._t(), {"pose": _pose_doc(self.hw.pose())})
+
+    # -- state and status -----------------------------------------------------------------------
+    def _t(self) -> int:
+        return self.now_ns or 0
+
+    def _set_state(self, state: DaemonState, detail: str) -> None:
+        changed = state is not self.state
+        previous = self.state
+        self.state = state
+        self.detail = detail[:256]
+        if changed:
+            self.out.decide(
+                "state",
+                self._t(),
+                {"from": previous.value, "to": state.value, "detail": self.detail},
+            )
+            self._maybe_status(force=True)
+
+    def status(self) -> DaemonStatus:
+        return DaemonStatus(
+            self.state,
+            self.detail,
+            utility=min(1000.0, max(0.0, round(self._utility, 4))),
+            at_goal=self.at_goal(),
+            plans=self.plans,
+            pushes=self.pushes,
+            replans=self.replans,
+        )
+
+    def _maybe_status(self, *, force: bool = False) -> None:
+        now = self.now_ns or 0
+        if (
+            force
+            or self._last_status_ns is None
+            or now - self._last_status_ns >= ns_from_s(STATUS_PERIOD_S)
+        ):
+            self._last_status_ns = now
+            self.out.publish(keys.status(self.robot_id), self.status())
+
+    def stop(self) -> None:
+        """Shutting down: wheels stopped, the state published."""
+        self.hw.set_wheel_speeds(0, 0)
+        self.state = DaemonState.STOPPING
+        self.detail = "stopping"
+        self.out.publish(keys.hw_cmd(self.robot_id), self.hw.command())
+        self.out.publish(keys.status(self.robot_id), self.status())
+
+
+def _state_doc(state: ImaginedState) -> dict[str, Any]:
+    return {
+        "positions_m": [[round(v, 4) for v in p] for p in state.positions_m],
+        "orientations_xyzw": [[round(v, 6) for v in q] for q in state.orientations_xyzw],
+        "yaw_deg": [round(math.degrees(_yaw_of(q)), 2) for q in state.orientations_xyzw],
+        "robot": [
+            round(state.robot.x_m, 4),
+            round(state.robot.y_m, 4),
+            round(state.robot.yaw_rad, 4),
+        ],
+    }
+
+
+def _pose_doc(p: Pose2D) -> list[float]:
+    return [round(p.x_m, 4), round(p.y_m, 4), round(p.yaw_rad, 4)]
