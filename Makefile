@@ -14,10 +14,10 @@ $(STAMP): pyproject.toml
 .PHONY: install demo test test-quick lint experience fuzz
 install: $(STAMP)
 
-# The main job on its embedded default.
+# The main job on its embedded default: the emulated world and one robot's daemon as
+# separate processes on loopback zenoh, until the robot has cleared its way.
 demo: $(STAMP)
-	$(BIN)/sim-hw dataset --set primitive --objects 4 --workers 2 --png --out out/dataset-demo
-	@echo "dataset in out/dataset-demo: manifest.json, objects/*/trajectories.png"
+	$(BIN)/onboard demo --robots 1
 
 # The whole suite on every core (pytest-xdist); CI runs this.
 test: $(STAMP)

@@ -230,6 +230,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         lockstep_timeout_s=args.lockstep_timeout_s,
         speed=args.speed if args.speed != 0 else None,
         duration_s=args.duration_s,
+        wait_for_daemons=args.wait_for_daemons,
     )
     listen = tuple(args.listen or ())
     connect = tuple(args.connect or ())
@@ -418,6 +419,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="before each period, wait for a command on the last tick from every robot "
         "whose daemon is alive",
+    )
+    sv.add_argument(
+        "--wait-for-daemons",
+        type=int,
+        default=0,
+        metavar="N",
+        help="hold the world still until N robots' daemons are alive (default 0: start at once)",
     )
     sv.add_argument(
         "--lockstep-timeout-s",

@@ -130,6 +130,7 @@ class ServeConfig:
     lockstep_timeout_s: float = DEFAULT_LOCKSTEP_TIMEOUT_S
     speed: float | None = 1.0  # None: not paced
     duration_s: float | None = None  # None: until stopped
+    wait_for_daemons: int = 0  # do not step before this many robots' daemons are alive
 
     def __post_init__(self) -> None:
         if isinstance(self.robots, bool) or not isinstance(self.robots, int) or self.robots < 1:
@@ -144,6 +145,13 @@ class ServeConfig:
         _check_positive(self.lockstep_timeout_s, "--lockstep-timeout-s", "wall seconds, e.g. 1")
         if self.speed is not None:
             _check_positive(self.speed, "--speed", "a multiple of real time, e.g. 1 or 5")
+        if not (
+            isinstance(self.wait_for_daemons, int) and 0 <= self.wait_for_daemons <= self.robots
+        ):
+            raise ConfigError(
+                f"{self.wait_for_daemons!r} is not a count from 0 to --robots",
+                subject="--wait-for-daemons",
+            )
         if self.duration_s is not None:
             _check_positive(self.duration_s, "--duration-s", "seconds of sim time, e.g. 60")
 
@@ -531,6 +539,9 @@ class Server:
         self.start()
         if on_started is not None:
             on_started()
+        with self._cond:  # the world holds still until the daemons it waits for are up
+            while not self._stop and len(self._alive) < self.config.wait_for_daemons:
+                self._cond.wait()
         while not self._done():
             if self.config.lockstep and self.periods:
                 self._await_acks()

@@ -62,6 +62,105 @@ def register(commands: argparse._SubParsersAction) -> None:
     rp.add_argument("--json", action="store_true", help="one JSON document on stdout")
     rp.set_defaults(func=_cmd_replay)
 
+    demo = commands.add_parser(
+        "demo",
+        help="the product on this machine: emulated world + daemons on loopback (json)",
+        description="Start sim-hw serve and one onboard daemon per robot as separate "
+        "processes on loopback zenoh, print their progress (state changes, recall, plans, "
+        "each push, replans) until every robot has cleared its way and reached its goal, "
+        "then stop them and write each robot's recording and a before/after picture. Exit "
+        "status 0 when cleared, 1 when not.",
+        epilog="example: onboard demo --robots 1 --json",
+    )
+    demo.add_argument("--robots", type=int, default=1, help="robots (default 1)")
+    demo.add_argument(
+        "--scenario", default="two-boxes", help="scenario name or scene file (default two-boxes)"
+    )
+    demo.add_argument(
+        "--out", default="out/demo", metavar="DIR", help="output folder (default out/demo)"
+    )
+    demo.add_argument(
+        "--speed", type=float, default=0.0,
+        help="pace the world at this multiple of real time; 0 (default) as fast as the "
+        "daemons keep up (the world runs in lockstep with them)",
+    )  # fmt: skip
+    demo.add_argument(
+        "--budget-s", type=float, default=2.0, help="planning budget per search (default 2.0)"
+    )
+    demo.add_argument(
+        "--timeout-s", type=float, default=300.0, help="give up after this long (default 300)"
+    )
+    demo.add_argument(
+        "--fresh",
+        action="store_true",
+        help="forget what earlier demos remembered (start from the shipped seed memory)",
+    )
+    demo.add_argument("--quiet", action="store_true", help="with --json: no progress on stderr")
+    demo.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    demo.set_defaults(func=_cmd_demo)
+
+    rc = commands.add_parser(
+        "recover",
+        help="salvage a truncated or damaged recording into a complete one (json)",
+        description="Read a recording record by record up to where it was cut or damaged "
+        "(a daemon killed with kill -9 leaves no summary, and its last chunk may be cut) and "
+        "write what it held to a new, complete MCAP file. The input is never written.",
+        epilog="example: onboard recover state/epuck-01/recordings/epuck-01-X_0000.mcap -o "
+        "salvaged.mcap",
+    )
+    rc.add_argument("input", metavar="IN.mcap", help="the damaged recording")
+    rc.add_argument("-o", "--output", required=True, metavar="OUT.mcap", help="where to write")
+    rc.add_argument("--force", action="store_true", help="replace OUT.mcap if it exists")
+    rc.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    rc.set_defaults(func=_cmd_recover)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    import sys
+
+    from onboard.daemon.demo import run_demo
+
+    result = run_demo(
+        scenario=args.scenario,
+        robots=args.robots,
+        out=args.out,
+        speed=args.speed,
+        budget_s=args.budget_s,
+        timeout_s=args.timeout_s,
+        fresh=args.fresh,
+        quiet=args.json and args.quiet,
+    )
+    if args.json:
+        emit_json(result.to_dict())
+    else:
+        verdict = "cleared" if result.cleared else "NOT cleared: " + ", ".join(result.failed)
+        print(f"{result.scenario}: {verdict} in {result.wall_s} s ({result.sim_s} s simulated)")
+        for rid, r in result.per_robot.items():
+            print(
+                f"  {rid}: {r['state']} ({r['detail']}); {r['plans']} plans, "
+                f"{r['pushes_planned']} pushes planned, {r['pushes']} executed, "
+                f"{r['replans']} replans"
+            )
+            for f in result.files.get(rid, []):
+                print(f"    {f}")
+        sys.stdout.flush()
+    return 0 if result.cleared else 1
+
+
+def _cmd_recover(args: argparse.Namespace) -> int:
+    import sys
+
+    from onboard.recording.recover import recover
+
+    report = recover(args.input, args.output, overwrite=args.force)
+    if args.json:
+        emit_json(report.to_dict())
+    else:
+        kept = sum(report.messages_per_topic.values())
+        print(f"{args.output}: {kept} messages on {len(report.messages_per_topic)} topics")
+        print(f"{args.input}: {report.stop_reason}: {report.detail}", file=sys.stderr)
+    return 0
+
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from onboard.daemon.config import load_config

@@ -41,6 +41,9 @@ planning.min_recall_q  recall threshold q(s, m) for EBTTS (0.6)
 planning.stop_on_goal  end a search at its first plan that opens the way (true); false
                        spends the whole budget looking for a cheaper plan
 planning.remember      remember cleared scenes into the experience memory (true)
+execution.closed_loop  compare the map with the imagined state after every push and replan
+                       when they diverge (true); false executes each plan to its end blindly
+                       (the open-loop baseline of ``onboard bench daemon``)
 execution.replan_distance_m  an object this far from where the plan imagined it after a
                        push makes the daemon replan from what it observes (0.03)
 execution.replan_yaw_deg     likewise for its heading (20.0)
@@ -155,6 +158,7 @@ class PlanningConfig:
 
 @dataclass(frozen=True)
 class ExecutionConfig:
+    closed_loop: bool = True
     replan_distance_m: float = 0.03
     replan_yaw_deg: float = 20.0
     max_replans: int = 6

@@ -395,7 +395,7 @@ class DaemonLogic:
             "predicted_utility": round(result.predicted_utility, 4),
             "actions": [
                 {
-                    "name": a.name,
+                    **a.to_dict(),
                     "object_id": scene.objects[a.object_index].spec.object_id,
                     "says": describe_push(a, scene.objects[a.object_index].spec.object_id),
                 }
@@ -472,7 +472,9 @@ class DaemonLogic:
         u = plan.world.utility()  # of the plan's objects
         self._utility = way = self._way_utility()  # of every object the map holds now
         ex = self.config.execution
-        diverged = drift_m > ex.replan_distance_m or drift_rad > math.radians(ex.replan_yaw_deg)
+        diverged = ex.closed_loop and (
+            drift_m > ex.replan_distance_m or drift_rad > math.radians(ex.replan_yaw_deg)
+        )
         self.out.decide(
             "push",
             self._t(),
@@ -500,7 +502,7 @@ class DaemonLogic:
                 if diverged
                 else ("the plan is done and the way is still blocked")
             )
-            if self.replans >= ex.max_replans:
+            if self.replans >= ex.max_replans or not ex.closed_loop:
                 self.hw.set_wheel_speeds(0, 0)
                 self._set_state(DaemonState.FAILED, f"{why}; no replans left")
                 return
