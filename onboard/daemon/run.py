@@ -22,8 +22,10 @@ What is recorded besides the wire: ``/daemon/config`` (the resolved configuratio
 arena and object models, the experience memory as it was at start, the model's
 checksums: everything a replay needs), ``/decisions/<kind>`` (state changes, blockages,
 recalls, searches, plans, each push's imagined and observed outcome, replans,
-clearances, drives) as JSON, and ``/log`` (``foxglove.Log``) and ``/scene``
-(``foxglove.SceneUpdate``) for Foxglove.
+clearances, drives) as JSON, and for Foxglove ``/foxglove/log`` (each decision as a
+``foxglove.Log`` line), ``/foxglove/scene/observed`` (``foxglove.SceneUpdate`` of the
+fused map and the robot, on every map) and ``/foxglove/transforms``
+(``foxglove.FrameTransform`` world → robot).
 """
 
 from __future__ import annotations
@@ -47,11 +49,12 @@ from onboard.epuck import epuck_spec
 from onboard.errors import ConfigError, OnboardError
 from onboard.messages import keys
 from onboard.messages.errors import OverloadError, RefusedError
-from onboard.messages.types import DaemonState
+from onboard.messages.types import DaemonState, ObjectMap
 from onboard.obstruction.experience import ExperienceMemory
 from onboard.obstruction.plan import load_scene
 from onboard.obstruction.session import PlanningSession
 from onboard.obstruction.world import ObstructionScene
+from onboard.recording.foxglove import FoxgloveChannels, LogLevel
 from onboard.recording.rotating import RotatingRecorder
 from onboard.transport.base import Received, Rejected, Transport
 from onboard.transport.recorded import RecordedTransport
@@ -63,7 +66,6 @@ _log = logging.getLogger(__name__)
 CONFIG_TOPIC = "/daemon/config"
 TICK_TOPIC = "/daemon/tick"
 DECISION_PREFIX = "/decisions/"
-LOG_TOPIC = "/log"
 MAX_QUEUE = 4096
 _FLUSH_PERIOD_S = 1.0
 
@@ -119,6 +121,8 @@ class _RunOutputs:
                 )
             d.recorder.write(topic, t_ns, doc)
         d.say(kind, doc)
+        if d.foxglove is not None:
+            d.foxglove.log(t_ns, LogLevel.INFO, _describe(kind, doc)[:1000], d.config.robot.id)
 
     def reject(self, key: str, t_ns: int, error: RefusedError) -> None:
         self.d.refused += 1
@@ -159,6 +163,7 @@ class Daemon:
         self.processed = 0
         self.ready_s: float | None = None
         self._handles: list[Any] = []
+        self.foxglove: FoxgloveChannels | None = None
         self._memory_path: Path | None = None
 
     # -- start ---------------------------------------------------------------------------
@@ -181,6 +186,7 @@ class Daemon:
         self.recorder = self._open_recorder() if cfg.recording.enabled else None
         inner = self._inner if self._inner is not None else self._zenoh()
         if self.recorder is not None:
+            self.foxglove = FoxgloveChannels(self.recorder, epuck=spec)
             self.recorded = RecordedTransport(inner, self.recorder)
             self.transport = self.recorded
             self._record_start(scene, memory, model)
@@ -387,6 +393,15 @@ class Daemon:
         before = logic.state
         logic.on_message(msg.key, msg.envelope, msg.received_ns)
         self.processed += 1
+        if self.foxglove is not None and isinstance(msg.body, ObjectMap):
+            # What the robot believes, for Foxglove: the fused map and where it is.
+            t = logic.now_ns or msg.received_ns
+            robot = [(self.config.robot.id, logic.hw.pose())]
+            try:
+                self.foxglove.scene(t, logic.fused_objects(), robot, namespace="observed")
+                self.foxglove.transforms(t, robot)
+            except OnboardError:
+                _log.exception("could not record the scene")
         if logic.state is not before:
             self.notifier.status(f"{logic.state.value}: {logic.detail}")
 
