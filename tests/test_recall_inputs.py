@@ -320,6 +320,47 @@ def test_a_model_file_that_is_a_folder_is_an_error_naming_it(model_dir):
         load_model(model_dir)
 
 
+@pytest.fixture
+def shipped_copy(tmp_path) -> Path:
+    """The shipped model folder, copied (its files may be damaged)."""
+    shipped = Path(__file__).resolve().parent.parent / "models"
+    out = tmp_path / "models"
+    out.mkdir()
+    for name in ("manifest.json", "pca_basis.npz", "object_memory.npz"):
+        shutil.copy(shipped / name, out / name)
+    return out
+
+
+def _remember_with(cli, models: Path, tmp_path: Path):
+    return cli(
+        "onboard", "plan", "--scenario", "one-box", "--iterations", "2",
+        "--remember", str(tmp_path / "memory.json"), "--models", str(models),
+    )  # fmt: skip
+
+
+def test_a_model_whose_arrays_project_to_infinity_is_an_error_naming_it(
+    cli, shipped_copy, tmp_path
+):
+    with np.load(shipped_copy / "pca_basis.npz") as b:
+        arrays = {k: b[k] for k in b.files}
+    arrays["mean"] = np.full_like(arrays["mean"], 1e308)
+    _rewrite_npz(shipped_copy, "pca_basis.npz", **arrays)
+    r = _remember_with(cli, shipped_copy, tmp_path)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert f"{shipped_copy / 'manifest.json'}: " in r.stderr and "non-finite RRV" in r.stderr
+    assert not (tmp_path / "memory.json").exists()
+
+
+def test_a_model_of_another_protocol_is_refused_naming_its_manifest(cli, shipped_copy, tmp_path):
+    # Four time points instead of five: still a whole number of runs, not this protocol's.
+    doc = json.loads((shipped_copy / "manifest.json").read_text())
+    del doc["time_points_s"][1]
+    (shipped_copy / "manifest.json").write_text(json.dumps(doc))
+    r = _remember_with(cli, shipped_copy, tmp_path)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert f"{shipped_copy / 'manifest.json'}: the protocol gives" in r.stderr
+
+
 def test_the_model_card_regenerates_a_whole_set_without_an_objects_count(cli, data, tmp_path):
     mpath = data / "manifest.json"
     mpath.write_text(json.dumps({**json.loads(mpath.read_text()), "objects_requested": None}))

@@ -77,6 +77,7 @@ class RecallModel:
     time_points_s: tuple[float, ...]
     similarity_scale: float  # distance at which the similarity is 1/2
     meta: dict[str, Any] = field(default_factory=dict)
+    source: str = ""  # the manifest it was loaded from ("" if made in memory): errors name it
     _sq_norms: np.ndarray | None = field(default=None, repr=False)
 
     @property
@@ -433,4 +434,5 @@ def load_model(model_dir: str | Path) -> RecallModel:
         time_points_s=tuple(float(t) for t in manifest["time_points_s"]),
         similarity_scale=float(manifest["similarity_scale"]),
         meta={k: v for k, v in manifest.items() if k not in _KNOWN_KEYS},
+        source=str(root / MANIFEST),
     )

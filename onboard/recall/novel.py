@@ -25,7 +25,7 @@ import numpy as np
 
 from onboard.errors import ConfigError
 from onboard.protocol import ProtocolConfig, run_protocol
-from onboard.recall.model import Recalled, RecallModel
+from onboard.recall.model import Recalled, RecallModel, RecallModelError
 from onboard.recall.views import feature_count, run_features
 
 if TYPE_CHECKING:
@@ -90,8 +90,9 @@ def novel_rrv(
         raise ConfigError(
             f"the protocol gives {cfg.n_runs * per_run} features per object, the model "
             f"expects {model.n_features}",
-            subject="protocol",
-            hint="probe with the protocol parameters the model was built from",
+            subject=model.source or "protocol",
+            hint="the model was built from another protocol's dataset: probe with its "
+            "parameters, or rebuild the model with onboard recall fit",
         )
     full = np.zeros(model.n_features)
     mask = np.zeros(model.n_features, dtype=bool)
@@ -99,4 +100,10 @@ def novel_rrv(
         full[r * per_run : (r + 1) * per_run] = f.reshape(-1)
         mask[r * per_run : (r + 1) * per_run] = True
     rrv = model.project(full) if mask.all() else model.project_partial(full, mask)
+    if not np.isfinite(rrv).all():
+        raise RecallModelError(
+            "the model projects this object to a non-finite RRV: its arrays hold absurd values",
+            subject=model.source or "model",
+            hint="restore the model files or rebuild them with onboard recall fit",
+        )
     return NovelRRV(spec.object_id, protocol, len(runs), rrv, model.recall(rrv, k), sim_s)
