@@ -287,6 +287,29 @@ def test_flush_makes_an_unchunked_recording_readable_before_finish(tmp_path):
     assert len(list(read_messages(path))) == 5
 
 
+def test_flush_closing_the_chunk_makes_everything_recorded_so_far_survive_a_crash(tmp_path):
+    # A process killed after flush(close_chunk=True) leaves a file (no summary, no
+    # footer) from which every message recorded before the flush is read back; the
+    # messages after it, still in the open chunk, are what a crash loses.
+    path = tmp_path / "live.mcap"
+    rec = RotatingRecorder(tmp_path, "live", chunk_size=1024 * 1024).start()
+    rec.channel("/a", "test.X", SCHEMA)
+    for i in range(50):
+        rec.write("/a", i, {"x": float(i)})
+    rec.flush()  # the chunk stays open: nothing is readable yet
+    crash = path.with_name("crash.mcap")
+    crash.write_bytes(rec.current_path.read_bytes())
+    assert list(read_messages(crash, allow_truncated=True)) == []
+    rec.flush(close_chunk=True)
+    for i in range(50, 60):
+        rec.write("/a", i, {"x": float(i)})
+    crash.write_bytes(rec.current_path.read_bytes())
+    kept = [m.payload["x"] for m in read_messages(crash, allow_truncated=True)]
+    assert kept == [float(i) for i in range(50)]
+    rec.finish()
+    assert len(list(read_messages(rec.paths[0]))) == 60
+
+
 # -- rotation -----------------------------------------------------------------------------
 
 

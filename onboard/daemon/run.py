@@ -379,7 +379,7 @@ class Daemon:
             if wall - last_flush >= _FLUSH_PERIOD_S:
                 last_flush = wall
                 if self.recorder is not None:
-                    self.recorder.flush()
+                    self.recorder.flush(close_chunk=True)  # a crash loses at most 1 s
 
     def _clock_moved(self, now_ns: int) -> None:
         if isinstance(self.clock, SimClock):

@@ -131,10 +131,10 @@ class RotatingRecorder:
             if current is not None:
                 current.finish()
 
-    def flush(self) -> None:
+    def flush(self, *, close_chunk: bool = False) -> None:
         with self._lock:
             if self._current is not None:
-                self._current.flush()
+                self._current.flush(close_chunk=close_chunk)
 
     def __enter__(self) -> Self:
         return self.start()

@@ -15,7 +15,9 @@ compressed and handed to the stream when it reaches ``chunk_size`` bytes and at
 :meth:`~McapRecorder.finish`; a process that dies loses its open chunk (the reader can
 still read the chunks before it, see ``allow_truncated``). :meth:`~McapRecorder.flush`
 pushes what the stream has been handed to the operating system; it does not close the
-open chunk. Choose a small ``chunk_size`` to bound the loss, or ``chunked=False`` (no
+open chunk, unless asked to (``flush(close_chunk=True)``: what a daemon does every
+second, so that a crash loses at most the last second). Choose a small ``chunk_size`` to
+bound the loss otherwise, or ``chunked=False`` (no
 compression, no index, and no CRC over the messages) to hand every message to the
 stream at once. Only :meth:`~McapRecorder.finish` writes the summary and footer that
 make a file complete.
@@ -101,7 +103,7 @@ class Recorder(Protocol):
         self, topic: str, log_time_ns: int, data: bytes, *, publish_time_ns: int | None = None
     ) -> None: ...
 
-    def flush(self) -> None: ...
+    def flush(self, *, close_chunk: bool = False) -> None: ...
 
     def finish(self) -> None: ...
 
@@ -229,10 +231,17 @@ class McapRecorder:
                 if self._target_stream is None:
                     stream.close()
 
-    def flush(self) -> None:
-        """Push what the stream has been handed to the operating system (see the module
-        docstring: an open chunk stays open)."""
+    def flush(self, *, close_chunk: bool = False) -> None:
+        """Push what the stream has been handed to the operating system. The open chunk
+        stays open (see the module docstring) unless ``close_chunk``: then it is
+        compressed and written first, so that a process killed afterwards loses nothing
+        recorded before the call (a long-running recorder calls this once a second)."""
         with self._lock:
+            if close_chunk and self._writer is not None and self._state == _STARTED:
+                self._writer.flush()  # mcap: finishes the chunk in progress
+                if self._stream is not None:
+                    self._pending_bytes = 0
+                    self._last_tell = self._stream.tell()
             if self._stream is not None:
                 self._stream.flush()
 
