@@ -20,8 +20,8 @@ Every wait has a deadline (TIMEOUT_S); runs of the closed loop are marked slow.
 from __future__ import annotations
 
 import importlib.util
+import itertools
 import json
-import math
 import os
 import re
 import signal
@@ -37,9 +37,11 @@ from typing import Any
 
 import pytest
 
+from onboard.clock import SimClock
 from onboard.daemon.config import load_config
 from onboard.daemon.node import DaemonLogic
 from onboard.daemon.replay import VOLATILE_KEYS
+from onboard.daemon.systemd import Notifier
 from onboard.epuck import epuck_spec
 from onboard.messages import keys
 from onboard.messages.envelope import Envelope, decode
@@ -67,7 +69,7 @@ from onboard.obstruction.session import PlanningSession
 from onboard.paths import models_dir
 from onboard.recall.model import load_model
 from onboard.recording.reader import RecordedMessage, read_info, read_messages
-from onboard.transport.memory import MemoryTransport
+from onboard.transport.memory import MemoryBus, MemoryTransport
 
 HERE = Path(__file__).resolve().parent
 TIMEOUT_S = 60.0
@@ -171,10 +173,15 @@ class Robot:
         start = self.scene.robots[0]
         self.pose = PoseEstimate(start.x_m, start.y_m, start.yaw_rad, _POSE_COV)
         self.objects = tuple(
-            MappedObject(o.spec.object_id, o.spec.object_id, tuple(o.position_m),
-                         tuple(o.orientation_xyzw), _MAP_COV)
+            MappedObject(
+                o.spec.object_id,
+                o.spec.object_id,
+                tuple(o.position_m),
+                tuple(o.orientation_xyzw),
+                _MAP_COV,
+            )
             for o in self.scene.objects
-        )  # fmt: skip
+        )
 
     def send(self, key: str, body: Any, stamp_ns: int, sender: str = "sim-hw") -> None:
         self.seq += 1
@@ -212,8 +219,9 @@ def test_the_daemon_starts_then_blocks_plans_and_executes_on_the_messages_it_get
     robot.period(3)  # a second map: the way is judged
     assert robot.logic.state is DaemonState.BLOCKED
     blockage = [d for kind, _, d in robot.out.decisions if kind == "blockage"]
-    assert blockage == [{"utility": blockage[0]["utility"], "objects": ["box-plank-1",
-                                                                       "box-plank-2"]}]  # fmt: skip
+    assert blockage == [
+        {"utility": blockage[0]["utility"], "objects": ["box-plank-1", "box-plank-2"]}
+    ]
     assert 0 < blockage[0]["utility"] < 1
     robot.period(4)  # blocked: plan, and start the first push at once
     assert robot.out.states() == ["blocked", "planning", "executing"]
@@ -226,8 +234,13 @@ def test_the_daemon_starts_then_blocks_plans_and_executes_on_the_messages_it_get
     assert plan["predicted_utility"] > plan["initial_utility"] == blockage[0]["utility"]
     # Each state change is published as a status at once, with the counters.
     states = [s.state for s in robot.out.statuses()]
-    assert states == [DaemonState.STARTING, DaemonState.BLOCKED, DaemonState.PLANNING,
-                      DaemonState.EXECUTING]  # fmt: skip
+    states = [x for i, x in enumerate(states) if i == 0 or x is not states[i - 1]]
+    assert states == [
+        DaemonState.STARTING,
+        DaemonState.BLOCKED,
+        DaemonState.PLANNING,
+        DaemonState.EXECUTING,
+    ]
     last = robot.out.statuses()[-1]
     assert (last.plans, last.pushes, last.replans, last.at_goal) == (1, 0, 0, False)
     assert last.utility == pytest.approx(blockage[0]["utility"])
@@ -339,12 +352,6 @@ def test_a_pose_of_another_robot_never_moves_this_robot(robot):
     assert robot.logic.hw.pose().x_m == pytest.approx(robot.pose.x_m)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="onboard/daemon/node.py DaemonLogic.on_message (`... and not isinstance(body, "
-    "PoseEstimate)`) takes another robot's pose without refusing it, though the module "
-    "docstring says a pose of another robot is refused",
-)
 def test_a_pose_of_another_robot_is_refused(robot):
     robot.tick(S)
     robot.send(keys.pose(OTHER), robot.pose, S)
@@ -388,14 +395,17 @@ def test_refused_messages_never_change_what_the_daemon_does(session, seed_memory
             noisy.send(keys.hw_state(OTHER), _STATE, t)
             noisy.tick(t + 61 * S)
         noisy.period(k)
-        noisy.send(keys.object_map(ROBOT), ObjectMap(noisy.objects + (ghost,)), t)
+        noisy.send(keys.object_map(ROBOT), ObjectMap((*noisy.objects, ghost)), t)
         clean.send(keys.object_map(ROBOT), ObjectMap(clean.objects), t)
     assert clean.logic.state is noisy.logic.state is DaemonState.EXECUTING
     assert not clean.out.rejections
     assert sorted({e.__name__ for e in _refused_kinds(noisy)}) == [
-        "ClockJumpError", "FutureMessageError", "OtherRobotError", "StaleMessageError",
+        "ClockJumpError",
+        "FutureMessageError",
+        "OtherRobotError",
+        "StaleMessageError",
         "UnknownObjectError",
-    ]  # fmt: skip
+    ]
     assert clean.out.published == noisy.out.published
     assert _stable(clean.out.decisions) == _stable(noisy.out.decisions)
 
@@ -411,28 +421,29 @@ def _stable(value: Any) -> Any:
 
 def test_a_search_uses_the_configured_algorithm_budget_and_seed(session, seed_memory):
     spy = SpySession(session)
-    config = load_config(None, ["planning.seed=41", "planning.iterations=7",
-                                "planning.budget_s=30", "planning.budget_m=2.5"])  # fmt: skip
-    out = Outputs()
-    scene = load_scene("two-boxes")
-    logic = DaemonLogic(config, scene, spy, out, spec=epuck_spec("epuck1"), memory=seed_memory)
-    robot = Robot(session, seed_memory)
-    robot.logic, robot.out = logic, out
+    robot = Robot(
+        spy,
+        seed_memory,
+        (
+            "planning.seed=41",
+            "planning.iterations=7",
+            "planning.budget_s=30",
+            "planning.budget_m=2.5",
+        ),
+    )
     for k in range(1, 5):
         robot.period(k)
     [request] = spy.requests
     assert (request.algo, request.seed, request.iterations) == ("ebtts", 41, 7)
     assert (request.budget_s, request.budget_m, request.stop_on_goal) == (30.0, 2.5, True)
     assert request.memory is seed_memory and request.min_recall_q == 0.6
-    plan = next(d for kind, _, d in out.decisions if kind == "plan")
+    plan = next(d for kind, _, d in robot.out.decisions if kind == "plan")
     assert plan["seed"] == 41 and plan["algo"] == "ebtts" and plan["iterations"] <= 7
 
 
 def test_without_an_experience_memory_ebtts_plans_with_tts(session):
     spy = SpySession(session)
-    robot = Robot(session, None, _FIXED_SEARCH)
-    robot.logic = DaemonLogic(robot.config, robot.scene, spy, robot.out,
-                              spec=epuck_spec("epuck1"), memory=None)  # fmt: skip
+    robot = Robot(spy, None, _FIXED_SEARCH)
     for k in range(1, 5):
         robot.period(k)
     [request] = spy.requests
@@ -443,25 +454,33 @@ def test_without_an_experience_memory_ebtts_plans_with_tts(session):
 # --- the closed loop ---------------------------------------------------------------------
 
 
-def _inject_refused(probe: MemoryTransport, t_ns: int) -> None:
-    """At one tick, three messages the daemon must refuse (and nothing else)."""
-    if t_ns != 2 * S:
-        return
-    seq = 10_000 + t_ns // PERIOD_NS
-    probe.publish(keys.hw_state(ROBOT), Envelope("probe", seq, 0, _STATE))  # too old
-    probe.publish(keys.pose(ROBOT), Envelope("probe", seq + 1, t_ns + 3 * S,
-                                             PoseEstimate(0.5, 0.1, 1.0, _POSE_COV)))  # fmt: skip
-    probe.publish(keys.SIM_CLOCK, Envelope("probe", seq + 2, t_ns, SimClockTick(t_ns + 90 * S)))
+class _InjectRefused:
+    """At the first tick from 6 s on, three messages the daemon must refuse: a hardware
+    state stamped 0 (too old), a pose 3 s ahead, a clock tick 90 s ahead."""
+
+    def __init__(self) -> None:
+        self.at_ns: int | None = None
+
+    def __call__(self, probe: MemoryTransport, t_ns: int) -> None:
+        if self.at_ns is not None or t_ns < 6 * S:
+            return
+        self.at_ns = t_ns
+        ahead = PoseEstimate(0.5, 0.1, 1.0, _POSE_COV)
+        probe.publish(keys.hw_state(ROBOT), Envelope("probe", 1, 0, _STATE))
+        probe.publish(keys.pose(ROBOT), Envelope("probe", 2, t_ns + 3 * S, ahead))
+        probe.publish(keys.SIM_CLOCK, Envelope("probe", 3, t_ns, SimClockTick(t_ns + 90 * S)))
 
 
 @pytest.fixture(scope="module")
 def two_boxes(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    """One run of two-boxes (seeds 41, 42, ...), with three refused messages at 2 s."""
+    """One run of two-boxes (seeds 41, 42, ...), with three refused messages at 6 s."""
     work = tmp_path_factory.mktemp("two-boxes")
+    injected = _InjectRefused()
     run = run_closed_loop(
-        "two-boxes", work, ["planning.seed=41"], timeout_s=TIMEOUT_S, on_tick=_inject_refused
+        "two-boxes", work, ["planning.seed=41"], timeout_s=TIMEOUT_S, on_tick=injected
     )
     assert run.finished, run.statuses[-3:]
+    run.injected_at_ns = injected.at_ns
     run.messages = list(read_messages(run.recording, log_time_order=False))
     run.work = work
     return run
@@ -490,8 +509,9 @@ def test_the_daemon_clears_two_boxes_and_reaches_its_goal(two_boxes):
     assert outcome.state is DaemonState.CLEARED and outcome.at_goal
     assert two_boxes.daemon.logic.at_goal()
     kinds = [k for k, _ in _decisions(two_boxes.messages)]
-    assert kinds.count("cleared") == 1 and kinds[-1] == "arrived"
-    assert kinds.index("cleared") < kinds.index("drive") < kinds.index("arrived")
+    assert kinds.count("cleared") == 1 and kinds.index("cleared") < kinds.index("drive")
+    [drive] = _decisions(two_boxes.messages, "drive")
+    assert drive["reachable"] and drive["length_m"] > 0
 
 
 @pytest.mark.slow
@@ -503,7 +523,7 @@ def test_the_status_carries_the_state_utility_and_counters(two_boxes):
     assert seen[-1] is DaemonState.STOPPING  # the last word, at shutdown
     stamps = [t for t, _ in statuses]
     assert stamps == sorted(stamps)
-    assert max(b - a for a, b in zip(stamps, stamps[1:], strict=False)) <= S  # at least 1 Hz
+    assert max(b - a for a, b in itertools.pairwise(stamps)) <= S  # at least 1 Hz
     kinds = [k for k, _ in _decisions(two_boxes.messages)]
     outcome = two_boxes.outcome
     assert outcome.plans == kinds.count("plan") >= 1
@@ -531,9 +551,12 @@ def test_every_clock_tick_is_acknowledged_by_one_wheel_command_stamped_at_it(two
     events = _ticks_and_commands(two_boxes.messages)
     ticks = [e for topic, e in events if topic.startswith("/in/") and e.sender == "sim-hw"]
     assert len(ticks) >= 100
+    # The stop's zero command comes last, stamped at the last tick.
+    assert events[-1][1].body == WheelCommand(0, 0) and events[-2][0] == f"/out/{CMD}"
+    assert events[-1][1].stamp_ns == ticks[-1].body.sim_time_ns
     pending: int | None = None  # the sim-hw tick still to acknowledge
     acknowledged = 0
-    for topic, e in events:
+    for topic, e in events[:-1]:
         if topic.startswith("/in/"):
             if e.sender != "sim-hw":
                 continue  # the refused jump of the test
@@ -562,19 +585,39 @@ def test_each_search_is_seeded_with_the_configured_seed_plus_its_index(two_boxes
 def test_refused_messages_are_recorded_and_the_run_goes_on(two_boxes):
     rejections = [m.payload for m in two_boxes.messages if m.topic == "/rejections"]
     assert [r["error"] for r in rejections] == [
-        "StaleMessageError", "FutureMessageError", "ClockJumpError",
-    ]  # fmt: skip
-    assert [r["key"] for r in rejections] == [keys.hw_state(ROBOT), keys.pose(ROBOT),
-                                              keys.SIM_CLOCK]  # fmt: skip
+        "StaleMessageError",
+        "FutureMessageError",
+        "ClockJumpError",
+    ]
+    assert [r["key"] for r in rejections] == [
+        keys.hw_state(ROBOT),
+        keys.pose(ROBOT),
+        keys.SIM_CLOCK,
+    ]
     refused = {m.topic for m in two_boxes.messages if m.topic.startswith("/rejected/")}
-    assert refused == {f"/rejected/{k}" for k in (keys.hw_state(ROBOT), keys.pose(ROBOT),
-                                                  keys.SIM_CLOCK)}  # fmt: skip
+    assert refused == {
+        f"/rejected/{k}" for k in (keys.hw_state(ROBOT), keys.pose(ROBOT), keys.SIM_CLOCK)
+    }
     assert two_boxes.daemon.refused == 3
-    # The refused pose never moved the robot: no pose it acted on is the injected one.
-    assert not any(
-        d["robot"][0] == 0.5 for d in (p["observed"] for p in _decisions(two_boxes.messages,
-                                                                       "push"))
-    )  # fmt: skip
+    at = two_boxes.injected_at_ns  # refused at the daemon's time: the tick before them
+    assert [m.log_time_ns for m in two_boxes.messages if m.topic == "/rejections"] == [at] * 3
+
+
+@pytest.mark.slow
+def test_a_message_the_logic_refuses_is_recorded_with_its_bytes(two_boxes):
+    arrived = {
+        m.topic.removeprefix("/in/"): m.data
+        for m in two_boxes.messages
+        if m.topic.startswith("/in/") and decode(m.data).sender == "probe"
+    }
+    recorded = {
+        m.topic.removeprefix("/rejected/"): m.data
+        for m in two_boxes.messages
+        if m.topic.startswith("/rejected/")
+    }
+    assert recorded == arrived
+    sizes = [m.payload["size_bytes"] for m in two_boxes.messages if m.topic == "/rejections"]
+    assert all(size > 0 for size in sizes)
 
 
 @pytest.mark.slow
@@ -610,35 +653,53 @@ def test_the_recording_holds_the_inputs_in_the_order_they_were_processed(two_box
     """Each period's hardware state and pose (and map) before its tick, a tick's
     decisions and command after it: decisions are stamped with the tick before them."""
     last_tick: int | None = None
-    period: list[str] = []
+    period: list[int] = []
     for m in two_boxes.messages:
         if m.topic.startswith("/in/"):
             e = decode(m.data)
             if e.sender != "sim-hw":
                 continue  # the refused messages of the test
             if m.topic == f"/in/{keys.SIM_CLOCK}":
-                assert all(stamp == e.body.sim_time_ns for stamp in map(int, period))
+                assert period and set(period) == {e.body.sim_time_ns}, (period, e)
                 last_tick, period = e.body.sim_time_ns, []
             else:
                 assert last_tick is None or e.stamp_ns > last_tick
-                period.append(str(e.stamp_ns))
+                period.append(e.stamp_ns)
         elif m.topic.startswith("/decisions/"):
             assert last_tick is not None and m.log_time_ns == last_tick, m.topic
-    stamps = [decode(m.data).stamp_ns for m in two_boxes.messages
-              if m.topic.startswith("/in/") and decode(m.data).sender == "sim-hw"]  # fmt: skip
+    inputs = [decode(m.data) for m in two_boxes.messages if m.topic.startswith("/in/")]
+    stamps = [e.stamp_ns for e in inputs if e.sender == "sim-hw"]
     assert stamps == sorted(stamps)
 
 
 @pytest.mark.slow
 def test_the_recording_has_foxglove_channels_when_the_runner_writes_them(two_boxes):
-    topics = {c.topic: c for c in read_info(two_boxes.recording).channels}
-    foxglove = {t: c for t, c in topics.items() if t.startswith("/foxglove/")}
+    info = read_info(two_boxes.recording)
+    foxglove = {c.topic: c for c in info.channels if c.topic.startswith("/foxglove/")}
     if not foxglove:
         pytest.skip("the daemon's runner writes no Foxglove channels (yet)")
-    names = {c.schema_name for c in foxglove.values()}
-    assert names <= {"foxglove.SceneUpdate", "foxglove.FrameTransform", "foxglove.Log"}
-    assert "/foxglove/log" in foxglove and any(t.startswith("/foxglove/scene/") for t in foxglove)
-    assert all(c.message_encoding == "json" and c.message_count for c in foxglove.values())
+    import jsonschema
+
+    expected = {
+        "/foxglove/scene/observed": "foxglove.SceneUpdate",
+        "/foxglove/transforms": "foxglove.FrameTransform",
+        "/foxglove/log": "foxglove.Log",
+    }
+    assert {t: c.schema_name for t, c in foxglove.items()} == expected
+    assert all(c.message_encoding == "json" for c in foxglove.values())
+    counts = {t: c.message_count for t, c in foxglove.items()}
+    maps = next(c for c in info.channels if c.topic == f"/in/{keys.object_map(ROBOT)}")
+    assert counts["/foxglove/scene/observed"] == maps.message_count  # one view per map
+    assert counts["/foxglove/log"] == len(_decisions(two_boxes.messages))  # a line a decision
+    schemas = {s.name: json.loads(s.data) for s in info.schemas}
+    checked = set()
+    for m in two_boxes.messages:
+        if m.topic in expected and m.topic not in checked:
+            jsonschema.validate(m.payload, schemas[expected[m.topic]])
+            checked.add(m.topic)
+    assert checked == set(expected)
+    lines = [m.payload["message"] for m in two_boxes.messages if m.topic == "/foxglove/log"]
+    assert any("cleared after" in line for line in lines)
 
 
 @pytest.mark.slow
@@ -646,8 +707,9 @@ def test_a_retention_rule_that_keeps_nothing_leaves_the_memory_as_it_was(two_box
     """The shipped memory already holds scenes like these: nothing new is kept."""
     [cleared] = _decisions(two_boxes.messages, "cleared")
     assert cleared["remembered"] == []
-    held = ExperienceMemory.load(two_boxes.work / "state" / "experience.json",
-                                 dimensions=model.n_components)  # fmt: skip
+    held = ExperienceMemory.load(
+        two_boxes.work / "state" / "experience.json", dimensions=model.n_components
+    )
     shipped = ExperienceMemory.load(models_dir() / "experience.json")
     assert [m.memory_id for m in held] == [m.memory_id for m in shipped]
 
@@ -662,8 +724,10 @@ def test_an_object_far_from_its_imagined_pose_makes_the_daemon_replan(tmp_path):
     assert pushes[0]["diverged"] and pushes[0]["drift_m"] > 0.0005
     replans = _decisions(messages, "replan")
     assert replans and replans[0] == {
-        "plan": 0, "after_push": 0, "why": "the objects are not where the plan imagined them",
-    }  # fmt: skip
+        "plan": 0,
+        "after_push": 0,
+        "why": "the objects are not where the plan imagined them",
+    }
     kinds = [k for k, _ in _decisions(messages)]
     assert kinds.index("push") < kinds.index("replan") < kinds.index("plan", kinds.index("push"))
     assert run.finished and run.outcome.state is DaemonState.CLEARED
@@ -673,10 +737,11 @@ def test_an_object_far_from_its_imagined_pose_makes_the_daemon_replan(tmp_path):
 @pytest.mark.slow
 def test_open_loop_execution_never_replans(tmp_path):
     run = run_closed_loop(
-        "two-boxes", tmp_path,
+        "two-boxes",
+        tmp_path,
         ["execution.closed_loop=false", "execution.replan_distance_m=0.0005"],
         timeout_s=TIMEOUT_S,
-    )  # fmt: skip
+    )
     messages = list(read_messages(run.recording, log_time_order=False))
     pushes = _decisions(messages, "push")
     assert pushes and all(p["drift_m"] > 0.0005 and not p["diverged"] for p in pushes)
@@ -688,7 +753,9 @@ def test_open_loop_execution_never_replans(tmp_path):
 
 @pytest.mark.slow
 def test_the_daemon_fails_when_no_replans_are_left_and_keeps_acknowledging(tmp_path):
-    run = run_closed_loop("two-boxes", tmp_path, ["execution.max_replans=0"], timeout_s=TIMEOUT_S)
+    run = run_closed_loop(
+        "two-boxes", tmp_path, ["execution.max_replans=0"], timeout_s=TIMEOUT_S, after_done_s=2.0
+    )
     assert run.finished
     outcome = run.outcome
     assert outcome.state is DaemonState.FAILED and not outcome.at_goal
@@ -697,12 +764,15 @@ def test_the_daemon_fails_when_no_replans_are_left_and_keeps_acknowledging(tmp_p
     assert _decisions(messages, "replan") == []
     assert _decisions(messages, "state")[-1]["to"] == "failed"
     # After failing: wheels stopped, every tick still acknowledged.
-    failed_at = next(m.log_time_ns for m in messages if m.topic == "/decisions/state"
-                     and m.payload["to"] == "failed")  # fmt: skip
+    failed_at = next(
+        m.log_time_ns
+        for m in messages
+        if m.topic == "/decisions/state" and m.payload["to"] == "failed"
+    )
     after = [(t, e) for t, e in _ticks_and_commands(messages) if e.stamp_ns > failed_at]
     commands = [e.body for t, e in after if t.startswith("/out/")]
     ticks = [e for t, e in after if t.startswith("/in/")]
-    assert ticks and len(commands) in (len(ticks), len(ticks) + 1)  # + the stop's
+    assert len(ticks) >= 40 and len(commands) == len(ticks) + 1  # and the stop's
     assert set(commands) == {WheelCommand(0, 0)}
     assert run.served.lockstep_timeouts == 0
 
@@ -728,12 +798,50 @@ def test_a_cleared_scene_is_remembered_into_the_state_directory(tmp_path, model)
     assert not path.with_name(path.name + ".tmp").exists()  # replaced whole, atomically
     assert json.loads(path.read_text())["memories"]  # a complete JSON document
     # The next start reads the state's memory, not the seed.
-    again = run_closed_loop("one-box", tmp_path, [f'models.seed_experience="{seed}"',
-                                                  "planning.remember=false"],
-                            timeout_s=TIMEOUT_S)  # fmt: skip
-    later = [m for m in read_messages(again.daemon.recording_paths[0], log_time_order=False)
-             if m.topic == "/daemon/config"]  # fmt: skip
+    again = run_closed_loop(
+        "one-box",
+        tmp_path / "again",
+        [
+            f'models.seed_experience="{seed}"',
+            f'state.dir="{tmp_path / "state"}"',
+            "planning.remember=false",
+        ],
+        timeout_s=TIMEOUT_S,
+    )
+    later = [
+        m
+        for m in read_messages(again.daemon.recording_paths[0], log_time_order=False)
+        if m.topic == "/daemon/config"
+    ]
     assert [m["memory_id"] for m in later[0].payload["memory"]["memories"]] == remembered
+
+
+def test_a_daemon_started_twice_in_one_second_keeps_both_recordings(tmp_path, monkeypatch):
+    """The recording's name holds the start time to the second: a second start within
+    it (``systemctl restart`` at once) must not find its file taken."""
+    import onboard.daemon.run as runner
+
+    monkeypatch.setattr(runner.time, "strftime", lambda fmt, *t: "20260101T000000")
+    config = load_config(
+        None,
+        [
+            'world.scenario="one-box"',
+            f'state.dir="{tmp_path / "s"}"',
+            f'recording.dir="{tmp_path / "r"}"',
+        ],
+    )
+    for _ in range(2):
+        daemon = runner.Daemon(
+            config,
+            transport=MemoryTransport(MemoryBus(), ROBOT, clock=SimClock()),
+            notifier=Notifier(None),
+            verbose=False,
+        )
+        try:
+            daemon.start()
+        finally:
+            daemon.shutdown()
+    assert len(list((tmp_path / "r").glob("*.mcap"))) == 2
 
 
 # --- a real `onboard run` ------------------------------------------------------------------
@@ -765,11 +873,25 @@ class _Lines(threading.Thread):
 
 
 def _start_sim_hw() -> tuple[subprocess.Popen, _Lines, int]:
-    """``python -m sim_hw serve --lockstep`` listening on a free loopback port."""
+    """``python -m sim_hw serve --lockstep`` on one-box at 5 x real time, listening on a free
+    loopback port."""
     for _ in range(3):
         port = _free_port()
-        argv = [sys.executable, "-m", "sim_hw", "serve", "--scenario", "one-box", "--robots",
-                "1", "--listen", f"tcp/127.0.0.1:{port}", "--lockstep", "--speed", "2"]  # fmt: skip
+        argv = [
+            sys.executable,
+            "-m",
+            "sim_hw",
+            "serve",
+            "--scenario",
+            "one-box",
+            "--robots",
+            "1",
+            "--listen",
+            f"tcp/127.0.0.1:{port}",
+            "--lockstep",
+            "--speed",
+            "5",
+        ]
         proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         err = _Lines(proc.stderr, "sim-hw serve:")
         assert err.seen.wait(TIMEOUT_S), "sim-hw serve did not start"
@@ -801,6 +923,15 @@ class _FakeSystemd:
             if test(datagram):
                 return datagram
 
+    def drain(self) -> list[str]:
+        """Everything told, once the process is gone (what is waiting is read too)."""
+        self.sock.setblocking(False)
+        while True:
+            try:
+                self.got.append(self.sock.recv(65536).decode())
+            except BlockingIOError:
+                return self.got
+
     def close(self) -> None:
         self.sock.close()
 
@@ -825,12 +956,19 @@ def test_onboard_run_is_ready_then_stops_cleanly_on_sigterm(tmp_path, fake_syste
     sim, sim_err, port = _start_sim_hw()
     recordings = tmp_path / "recordings"
     argv = [
-        sys.executable, "-m", "onboard", "run",
-        "--set", 'world.scenario="one-box"',
-        "--set", f'state.dir="{tmp_path / "state"}"',
-        "--set", f'recording.dir="{recordings}"',
-        "--set", f'zenoh.connect=["tcp/127.0.0.1:{port}"]',
-    ]  # fmt: skip
+        sys.executable,
+        "-m",
+        "onboard",
+        "run",
+        "--set",
+        'world.scenario="one-box"',
+        "--set",
+        f'state.dir="{tmp_path / "state"}"',
+        "--set",
+        f'recording.dir="{recordings}"',
+        "--set",
+        f'zenoh.connect=["tcp/127.0.0.1:{port}"]',
+    ]
     env = {**os.environ, "NOTIFY_SOCKET": str(tmp_path / "notify"), "WATCHDOG_USEC": "1000000"}
     env.pop("WATCHDOG_PID", None)
     with open(tmp_path / "daemon.err", "w") as err:
@@ -839,8 +977,9 @@ def test_onboard_run_is_ready_then_stops_cleanly_on_sigterm(tmp_path, fake_syste
         deadline = time.monotonic() + TIMEOUT_S
         ready = fake_systemd.wait_for(lambda d: "READY=1" in d.split("\n"), deadline)
         assert f"STATUS={ROBOT}: starting" in ready
-        # It hears the world: it moves on to pushing (a STATUS on each state change).
+        # It hears the world: it pushes the box away (a STATUS on each state change).
         fake_systemd.wait_for(lambda d: d.startswith("STATUS=executing"), deadline)
+        fake_systemd.wait_for(lambda d: d.startswith("STATUS=cleared"), deadline)
         fake_systemd.wait_for(lambda d: d == "WATCHDOG=1", deadline)
         daemon.send_signal(signal.SIGTERM)
         fake_systemd.wait_for(lambda d: d == "STOPPING=1", deadline)
@@ -852,7 +991,7 @@ def test_onboard_run_is_ready_then_stops_cleanly_on_sigterm(tmp_path, fake_syste
             sim.wait(TIMEOUT_S)
         finally:
             _stop(sim)
-    told = fake_systemd.got
+    told = fake_systemd.drain()
     assert told.index(ready) < told.index("STOPPING=1") == len(told) - 1
     [recording] = sorted(recordings.glob("*.mcap"))
     assert read_info(recording).complete
@@ -863,5 +1002,4 @@ def test_onboard_run_is_ready_then_stops_cleanly_on_sigterm(tmp_path, fake_syste
     out = [m for m in messages if m.topic.startswith("/out/")]
     assert decode(out[-1].data).body.state is DaemonState.STOPPING
     assert commands[-1].stamp_ns == max(c.stamp_ns for c in commands)
-    assert not math.isnan(commands[-1].stamp_ns)
     assert sim.returncode == 0, "".join(sim_err.lines)

@@ -154,8 +154,12 @@ def test_no_file_and_an_empty_file_give_the_documented_defaults(tmp_path, monkey
     assert (e.max_replans, e.settle_s) == (6, 0.6)
     r = config.recording
     assert (r.enabled, r.dir, r.max_bytes, r.max_duration_s, r.chunk_bytes) == (
-        True, "", 64 * 1024 * 1024, 3600.0, 65536,
-    )  # fmt: skip
+        True,
+        "",
+        64 * 1024 * 1024,
+        3600.0,
+        65536,
+    )
     assert (config.wire.max_future_s, config.wire.max_age_s) == (1.0, 5.0)
     # The folders: ./state/<id> unless $ONBOARD_STATE_DIR or state.dir says otherwise.
     assert config.state_dir == Path("state") / "epuck-01"
@@ -291,12 +295,19 @@ def test_the_edges_of_every_range_are_accepted(tmp_path):
     config = load_config(
         None,
         [
-            "planning.seed=4294967295", "planning.iterations=0", "planning.min_recall_q=0",
-            "execution.max_replans=0", "execution.settle_s=10", "execution.max_replans=100",
-            "recording.max_bytes=1048576", "recording.chunk_bytes=1024",
-            "recording.max_duration_s=1", "robot.id=a", "robot.id=" + "a" * 32,
+            "planning.seed=4294967295",
+            "planning.iterations=0",
+            "planning.min_recall_q=0",
+            "execution.max_replans=0",
+            "execution.settle_s=10",
+            "execution.max_replans=100",
+            "recording.max_bytes=1048576",
+            "recording.chunk_bytes=1024",
+            "recording.max_duration_s=1",
+            "robot.id=a",
+            "robot.id=" + "a" * 32,
         ],
-    )  # fmt: skip
+    )
     assert config.planning.seed == 2**32 - 1 and config.execution.max_replans == 100
     assert config.robot.id == "a" * 32
     message = _refused(None, overrides=("robot.id=" + "a" * 33,))
@@ -336,19 +347,19 @@ def test_overrides_take_toml_values_and_bare_words(tmp_path):
     config = load_config(
         None,
         [
-            "planning.budget_s=1.5",           # a float
-            "planning.budget_m=2",             # an integer where a float goes
-            "planning.seed=3",                 # an integer
-            "planning.stop_on_goal=false",     # a boolean
-            'world.scenario="one-box"',        # a TOML string
-            "robot.id=epuck-02",               # a bare word is a string
-            "robot.variant = epuck2",          # spaces around the = and the value
+            "planning.budget_s=1.5",  # a float
+            "planning.budget_m=2",  # an integer where a float goes
+            "planning.seed=3",  # an integer
+            "planning.stop_on_goal=false",  # a boolean
+            'world.scenario="one-box"',  # a TOML string
+            "robot.id=epuck-02",  # a bare word is a string
+            "robot.variant = epuck2",  # spaces around the = and the value
             'zenoh.connect=["tcp/127.0.0.1:9", "tcp/127.0.0.1:10"]',  # a list
             "zenoh.listen=[]",
-            "zenoh.tls.enable_mtls=true",      # a nested table
+            "zenoh.tls.enable_mtls=true",  # a nested table
             "models.dir=/opt/models with spaces",  # a bare word with spaces
         ],
-    )  # fmt: skip
+    )
     assert config.planning.budget_s == 1.5
     assert config.planning.budget_m == 2.0 and isinstance(config.planning.budget_m, float)
     assert config.planning.seed == 3 and config.planning.stop_on_goal is False
@@ -400,8 +411,17 @@ def test_an_override_below_a_value_is_refused():
 
 def test_run_check_prints_the_resolved_configuration_as_json(cli, tmp_path):
     path = _write(tmp_path, "[planning]\nseed = 4\n[zenoh]\nlisten = ['tcp/127.0.0.1:7448']\n")
-    r = cli("onboard", "run", "--config", str(path), "--set", "planning.budget_s=0.25",
-            "--robot-id", "epuck-03", "--check")  # fmt: skip
+    r = cli(
+        "onboard",
+        "run",
+        "--config",
+        str(path),
+        "--set",
+        "planning.budget_s=0.25",
+        "--robot-id",
+        "epuck-03",
+        "--check",
+    )
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     expected = load_config(path, ["planning.budget_s=0.25", 'robot.id="epuck-03"'])
@@ -430,10 +450,14 @@ def test_run_with_a_missing_configuration_exits_2_with_one_line(cli, tmp_path):
 
 def test_run_with_a_bad_value_or_override_exits_2_with_one_line(cli, tmp_path):
     path = _write(tmp_path, "[planning]\nalgo = 'mcts'\n")
-    _one_line_error(cli("onboard", "run", "--config", str(path), "--check"), str(path),
-                    "planning.algo")  # fmt: skip
-    _one_line_error(cli("onboard", "run", "--set", "wire.max_age=1", "--check"), "--set",
-                    "unknown key wire.max_age")  # fmt: skip
+    _one_line_error(
+        cli("onboard", "run", "--config", str(path), "--check"), str(path), "planning.algo"
+    )
+    _one_line_error(
+        cli("onboard", "run", "--set", "wire.max_age=1", "--check"),
+        "--set",
+        "unknown key wire.max_age",
+    )
     _one_line_error(cli("onboard", "run", "--robot-id", "Epuck 1", "--check"), "robot.id")
 
 

@@ -219,14 +219,13 @@ class DaemonLogic:
                 return
         t = received_ns if now is None else now
         parsed = keys.parse(key)
-        if parsed.robot_id != self.robot_id and not isinstance(body, PoseEstimate):
+        if parsed.robot_id != self.robot_id:
             self.out.reject(key, t, OtherRobotError(key, f"not for {self.robot_id}"))
             return
         if isinstance(body, HardwareState):
             self.hw.observe_state(body)
         elif isinstance(body, PoseEstimate):
-            if parsed.robot_id == self.robot_id:
-                self.hw.observe_pose(body)
+            self.hw.observe_pose(body)
         elif isinstance(body, ObjectMap):
             self._on_map(key, body, t)
         if self.config.clock.source == "system" and now is None:
@@ -358,8 +357,7 @@ class DaemonLogic:
     # -- planning -------------------------------------------------------------------------
     def _start_plan(self) -> None:
         k = self.plans
-        self._set_state(DaemonState.PLANNING, f"search {k + 1}")
-        self._maybe_status(force=True)
+        self._set_state(DaemonState.PLANNING, f"search {k + 1}")  # published before it runs
         scene = self.observed_scene(f"{self.robot_id}-{k}")
         p = self.config.planning
         budget = self._budget_of(k)

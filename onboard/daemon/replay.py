@@ -14,7 +14,10 @@ Left out of the comparison, because they measure the machine and not the logic: 
 times (``wall_s``, ``first_solution_s`` and the like), the time budget, and why a search
 stopped (``deadline`` live, ``iterations`` in the replay). The replay never writes the
 experience memory; the memory ids a clearance was saved under (which depend on what
-the file held then) are not compared either.
+the file held then) are not compared either. A recording cut by a crash (no summary)
+is compared as far as it goes: its last inputs may have led to decisions it did not
+live to record, so a replay that decides more than was recorded is still identical
+(``truncated`` says so).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from onboard.messages.errors import RefusedError
 from onboard.obstruction.experience import ExperienceMemory
 from onboard.obstruction.session import PlanningSession
 from onboard.obstruction.world import ObstructionScene
-from onboard.recording.reader import read_messages
+from onboard.recording.reader import read_info, read_messages
 
 __all__ = ["ReplayError", "ReplayReport", "replay"]
 
@@ -60,6 +63,7 @@ class ReplayReport:
     recorded_decisions: int = 0
     replayed_decisions: int = 0
     identical: bool = False
+    truncated: bool = False  # a file ends without its summary (a crash): a prefix is compared
     first_difference: dict[str, Any] | None = None
     kinds: dict[str, int] = field(default_factory=dict)
 
@@ -168,6 +172,7 @@ def replay(files: Sequence[str | Path], *, models_dir: str | Path | None = None)
         budget_of=budget_of,
     )
     report = ReplayReport([str(p) for p in paths], config.robot.id)
+    report.truncated = not all(read_info(p, allow_truncated=True).complete for p in paths)
     for m in _inputs(messages):
         report.inputs += 1
         if m.topic == _TICK:
@@ -186,6 +191,11 @@ def replay(files: Sequence[str | Path], *, models_dir: str | Path | None = None)
                 "index": i, "recorded_kind": a[0], "replayed_kind": b[0], "field": where,
             }  # fmt: skip
             return report
+    if report.truncated and len(out.decisions) > len(recorded):
+        # The recording ends before the decisions its last inputs led to were written:
+        # every recorded decision matched, which is all a cut recording can show.
+        report.identical = True
+        return report
     if len(recorded) != len(out.decisions):
         i = min(len(recorded), len(out.decisions))
         longer = recorded if len(recorded) > i else out.decisions

@@ -127,7 +127,9 @@ class _RunOutputs:
     def reject(self, key: str, t_ns: int, error: RefusedError) -> None:
         self.d.refused += 1
         if self.d.recorded is not None:
-            self.d.recorded.record_rejection(Rejected(key, b"", t_ns, error))
+            msg = self.d.current
+            data = msg.data if msg is not None and msg.key == key else b""
+            self.d.recorded.record_rejection(Rejected(key, data, t_ns, error))
 
 
 class Daemon:
@@ -164,6 +166,7 @@ class Daemon:
         self.ready_s: float | None = None
         self._handles: list[Any] = []
         self.foxglove: FoxgloveChannels | None = None
+        self.current: Received | None = None  # the message being processed
         self._memory_path: Path | None = None
 
     # -- start ---------------------------------------------------------------------------
@@ -291,7 +294,12 @@ class Daemon:
 
     def _open_recorder(self) -> RotatingRecorder:
         r = self.config.recording
-        stem = f"{self.config.robot.id}-{time.strftime('%Y%m%dT%H%M%S')}"
+        # Unique per start: a daemon restarted within the second keeps both recordings.
+        base = f"{self.config.robot.id}-{time.strftime('%Y%m%dT%H%M%S')}"
+        stem, k = base, 1
+        while any(self.config.recording_dir.glob(f"{stem}_*.mcap")):
+            k += 1
+            stem = f"{base}-{k}"
         rec = RotatingRecorder(
             self.config.recording_dir,
             stem,
@@ -321,7 +329,7 @@ class Daemon:
         rec.write(CONFIG_TOPIC, self.clock.now_ns(), doc)
         if self.config.clock.source == "system":
             rec.channel(TICK_TOPIC, "onboard.ControlTick", _TICK_SCHEMA, encoding="json")
-        rec.flush()
+        rec.flush(close_chunk=True)  # a run killed at once still says what it started from
 
     # -- receiving -------------------------------------------------------------------------
     def _enqueue(self, msg: Received) -> None:
@@ -391,7 +399,11 @@ class Daemon:
         if self.recorded is not None:
             self.recorded.record_accepted(msg)
         before = logic.state
-        logic.on_message(msg.key, msg.envelope, msg.received_ns)
+        self.current = msg
+        try:
+            logic.on_message(msg.key, msg.envelope, msg.received_ns)
+        finally:
+            self.current = None
         self.processed += 1
         if self.foxglove is not None and isinstance(msg.body, ObjectMap):
             # What the robot believes, for Foxglove: the fused map and where it is.

@@ -39,7 +39,7 @@ from onboard.messages.types import DaemonState, DaemonStatus
 from onboard.obstruction.plan import load_scene
 from onboard.transport.base import Received
 from onboard.transport.memory import MemoryBus, MemoryTransport
-from sim_hw.serve import Server, ServeConfig, ServeSummary
+from sim_hw.serve import ServeConfig, Server, ServeSummary
 
 __all__ = ["FIXTURES", "LoopRun", "run_closed_loop"]
 
@@ -103,11 +103,13 @@ def run_closed_loop(
     overrides: Sequence[str] = (),
     *,
     timeout_s: float = 60.0,
+    after_done_s: float = 0.0,
     on_tick: Callable[[MemoryTransport, int], None] | None = None,
 ) -> LoopRun:
     """Serve ``scenario`` to one daemon (``--set`` ``overrides`` on top of its state and
-    recording folders under ``workdir``) until it is done or ``timeout_s`` of wall time
-    has passed; stop both. ``on_tick(probe, sim_time_ns)`` is called on every
+    recording folders under ``workdir``) until it is done (and then ``after_done_s``
+    more of sim time, to the next status at least that much later) or ``timeout_s`` of
+    wall time has passed; stop both. ``on_tick(probe, sim_time_ns)`` is called on every
     ``sim/clock`` tick, after the daemon got it, with a node of the bus it may publish
     on (what it publishes reaches the daemon after that tick)."""
     config = load_config(
@@ -121,8 +123,12 @@ def run_closed_loop(
     )
     bus = MemoryBus()
     notifier = _ReadyNotifier()
-    daemon = Daemon(config, transport=MemoryTransport(bus, ROBOT, clock=SimClock()),
-                    notifier=notifier, verbose=False)  # fmt: skip
+    daemon = Daemon(
+        config,
+        transport=MemoryTransport(bus, ROBOT, clock=SimClock()),
+        notifier=notifier,
+        verbose=False,
+    )
     run = LoopRun(daemon)
     done = threading.Event()
     failures: list[BaseException] = []
@@ -133,6 +139,7 @@ def run_closed_loop(
                 fn()
             except BaseException as exc:  # re-raised on the caller's thread
                 failures.append(exc)
+                notifier.is_ready.set()  # nothing more to wait for
                 done.set()
 
         return body
@@ -147,9 +154,14 @@ def run_closed_loop(
     )
     probe = MemoryTransport(bus, "probe", clock=ManualClock()).open()
 
+    done_at_ns: list[int] = []
+
     def on_status(msg: Received) -> None:
-        run.statuses.append((msg.envelope.stamp_ns, msg.body))
-        if _done(msg.body):
+        stamp = msg.envelope.stamp_ns
+        run.statuses.append((stamp, msg.body))
+        if not done_at_ns and _done(msg.body):
+            done_at_ns.append(stamp)
+        if done_at_ns and stamp - done_at_ns[0] >= after_done_s * 1e9:
             done.set()
 
     probe.subscribe(keys.status(ROBOT), on_status)
@@ -163,7 +175,7 @@ def run_closed_loop(
     server_thread = threading.Thread(target=guarded(server.run), name="sim-hw", daemon=True)
     t0 = time.monotonic()
     try:
-        if not (notifier.is_ready.wait(timeout_s) or failures):
+        if not notifier.is_ready.wait(timeout_s):
             raise AssertionError(f"the daemon was not ready within {timeout_s} s")
         if not failures:
             server_thread.start()
@@ -173,7 +185,7 @@ def run_closed_loop(
         daemon.request_stop()
         daemon_thread.join(timeout_s)
         server.request_stop()
-        if server_thread.is_alive() or server_thread.ident is not None:
+        if server_thread.ident is not None:  # started
             server_thread.join(timeout_s)
         run.served = server.summary()
         server.close()
