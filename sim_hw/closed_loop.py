@@ -101,6 +101,7 @@ class _Watch:
         self.first_plan_wall: float | None = None
         self.first_plan: dict[str, Any] | None = None
         self.first_search: dict[str, Any] | None = None
+        self.first_session: dict[str, Any] | None = None
         self.decisions: dict[str, int] = {}
         self.plan_cpu_s = 0.0
         self.loop_cpu_start_s: float | None = None
@@ -146,6 +147,30 @@ class _WatchedOutputs:
         self.inner.reject(key, t_ns, error)
 
 
+class _TimedSession:
+    """The daemon's planning session as it was, with its first plan call timed: how
+    long the whole call took and how much of it probed the objects (outside the
+    search's budget)."""
+
+    def __init__(self, inner: Any, watch: _Watch) -> None:
+        self._inner = inner
+        self._watch = watch
+
+    def plan(self, request: Any) -> Any:
+        t0 = time.monotonic()
+        result = self._inner.plan(request)
+        if self._watch.first_session is None:
+            self._watch.first_session = {
+                "call_s": round(time.monotonic() - t0, 4),
+                "probe_s": round(result.probe_s, 4),
+                "search_s": round(result.wall_s, 4),
+            }
+        return result
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._inner, name)
+
+
 def _watching_daemon_class() -> type:
     from onboard.daemon.run import Daemon
     from onboard.messages.types import ObjectMap
@@ -159,6 +184,7 @@ def _watching_daemon_class() -> type:
             super().start()
             assert self.logic is not None
             self.logic.out = _WatchedOutputs(self.logic.out, self.watch)
+            self.logic.session = _TimedSession(self.logic.session, self.watch)
             self.watch.loop_cpu_start_s = time.thread_time()
             self.watch.started.set()
 
@@ -304,6 +330,8 @@ def run_case(case: CaseConfig, *, state_dir: str | Path | None = None) -> dict[s
         wall_s = time.monotonic() - t_started
         logic = daemon.logic
         sim_s = server.clock.now_s()
+        truth = server.world.robots[0].ground_truth_pose()
+        x0, x1, y0, y1 = scene.arena.goal
         result: dict[str, Any] = {
             "scenario": case.scenario,
             "seed": case.seed,
@@ -316,6 +344,7 @@ def run_case(case: CaseConfig, *, state_dir: str | Path | None = None) -> dict[s
             "state": None if logic is None else logic.state.value,
             "detail": None if logic is None else logic.detail,
             "at_goal": None if logic is None else bool(logic.at_goal()),
+            "in_goal_region": bool(x0 <= truth.x_m <= x1 and y0 <= truth.y_m <= y1),
             "plans": None if logic is None else logic.plans,
             "pushes": None if logic is None else logic.pushes,
             "replans": None if logic is None else logic.replans,
@@ -328,6 +357,7 @@ def run_case(case: CaseConfig, *, state_dir: str | Path | None = None) -> dict[s
             "ready_s": None if daemon.ready_s is None else round(daemon.ready_s, 4),
             "first_plan": watch.first_plan,
             "first_search": watch.first_search,
+            "first_session_plan": watch.first_session,
             "map_to_plan_s": _between(watch.blockage_map_wall, watch.first_plan_wall),
             "blockage_to_plan_s": _between(watch.blockage_wall, watch.first_plan_wall),
             "lockstep_timeouts": server.lockstep_timeouts,

@@ -511,7 +511,7 @@ def test_the_daemon_clears_two_boxes_and_reaches_its_goal(two_boxes):
     kinds = [k for k, _ in _decisions(two_boxes.messages)]
     assert kinds.count("cleared") == 1 and kinds.index("cleared") < kinds.index("drive")
     [drive] = _decisions(two_boxes.messages, "drive")
-    assert drive["reachable"] and drive["length_m"] > 0
+    assert drive["length_m"] > 0 and len(drive["to"]) == 2
 
 
 @pytest.mark.slow

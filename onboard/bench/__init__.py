@@ -24,7 +24,14 @@ __all__ = [
 ]
 
 # Each entry: module under onboard.bench that provides register(subparsers).
-BENCHMARKS: tuple[str, ...] = ("imagination", "puzzle", "recall", "scenes", "obstruction")
+BENCHMARKS: tuple[str, ...] = (
+    "imagination",
+    "puzzle",
+    "recall",
+    "scenes",
+    "obstruction",
+    "daemon",
+)
 
 # Inline markup never spans a blank line (a paragraph break), but may span a line break.
 _SPAN = r"(?:(?!\n[ \t]*\n)[^`])+?"

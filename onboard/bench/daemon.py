@@ -22,7 +22,8 @@ over --runs repetitions (the closed-loop matrix over --seeds seeds instead):
    20 % fewer). The flood rate achieved is reported as measured.
 5. **Map to first plan**: wall time from the arrival of the map that shows the
    blockage to the daemon's first plan decision, in the closed-loop runs (target ≤
-   --budget-s + 100 ms); the search's own wall time is shown beside it.
+   --budget-s + 100 ms); beside it, how long the planning session's call took and how
+   much of it was probing the objects (outside the search's budget) and the search.
 6. **Closed loop against open loop** on the scenario suite (--scenarios) over --seeds
    seeds (the sim's noise seed and planning.seed): each case runs the daemon and the
    emulated world in one process (python -m sim_hw.closed_loop, a subprocess: onboard
@@ -43,7 +44,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import shutil
 import signal
@@ -55,7 +55,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +76,7 @@ ROBOT_ID = "epuck-01"
 _SPAWN_TIMEOUT_S = 60.0  # a process that has not said it started by then failed
 _STOP_TIMEOUT_S = 15.0
 _CASE_GRACE_S = 60.0  # beyond --timeout-s: the helper's own start and stop
+_FLOOD_ALONE_S = 1.0  # the flood with no search beside it, to see what it reaches
 
 
 def _median(xs: list[float]) -> float | None:
@@ -112,17 +113,24 @@ def _check_options(args: argparse.Namespace) -> list[str]:
     check_seconds(args.budget_s, "--budget-s", hint="the daemon's planning budget, e.g. 2")
     check_seconds(args.timeout_s, "--timeout-s", hint="wall seconds per closed-loop case, e.g. 120")
     check_count(
-        args.messages, "--messages", minimum=100, maximum=10_000_000,
+        args.messages,
+        "--messages",
+        minimum=100,
+        maximum=10_000_000,
         hint="messages per throughput run, e.g. 30000",
-    )  # fmt: skip
+    )
     check_count(
-        args.iterations, "--iterations", maximum=100_000,
+        args.iterations,
+        "--iterations",
+        maximum=100_000,
         hint="iterations of the search planned under the flood, e.g. 40",
-    )  # fmt: skip
+    )
     check_count(
-        args.flood_rate, "--flood-rate", maximum=1_000_000,
+        args.flood_rate,
+        "--flood-rate",
+        maximum=1_000_000,
         hint="messages per second the flood sends, e.g. 10000",
-    )  # fmt: skip
+    )
     known = _known_scenarios()
     if not known:
         raise ConfigError(
@@ -130,7 +138,7 @@ def _check_options(args: argparse.Namespace) -> list[str]:
             subject="--scenarios",
             hint="`sim-hw scenarios --export models/scenarios` writes the suite",
         )
-    names = list(dict.fromkeys(_split(args.scenarios))) if args.scenarios else known
+    names = list(dict.fromkeys(_split(args.scenarios))) if args.scenarios is not None else known
     unknown = [n for n in names if n not in known]
     if not names or unknown:
         raise ConfigError(
@@ -249,12 +257,30 @@ def _sim_hw_serving(scenario: str, seed: int) -> Iterator[int]:
     for _ in range(3):
         port = _free_port()
         proc = subprocess.Popen(
-            [sys.executable, "-m", "sim_hw", "serve", "--scenario", scenario, "--robots", "1",
-             "--listen", f"tcp/127.0.0.1:{port}", "--speed", "1", "--lockstep",
-             "--sensing-range-m", str(SENSING_RANGE_M), "--seed", str(seed)],
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+            [
+                sys.executable,
+                "-m",
+                "sim_hw",
+                "serve",
+                "--scenario",
+                scenario,
+                "--robots",
+                "1",
+                "--listen",
+                f"tcp/127.0.0.1:{port}",
+                "--speed",
+                "1",
+                "--lockstep",
+                "--sensing-range-m",
+                str(SENSING_RANGE_M),
+                "--seed",
+                str(seed),
+            ],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
             text=True,
-        )  # fmt: skip
+        )
         lines = _Lines(proc.stderr)
         if lines.wait_for(lambda s: s.startswith("sim-hw serve:"), _SPAWN_TIMEOUT_S):
             try:
@@ -269,6 +295,16 @@ def _sim_hw_serving(scenario: str, seed: int) -> Iterator[int]:
         subject="sim-hw",
         hint="run `sim-hw serve --scenario two-boxes --robots 1` to see why",
     )
+
+
+_IMPORTS = "import onboard.cli, onboard.daemon.run, onboard.transport.zenoh"
+
+
+def _python_s(code: str) -> float | None:
+    """Wall time of ``python -c code`` from spawn to exit; None when it fails."""
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=_SPAWN_TIMEOUT_S)
+    return round(time.monotonic() - t0, 4) if r.returncode == 0 else None
 
 
 def _start_run(
@@ -300,15 +336,25 @@ def _start_run(
         env.pop("WATCHDOG_PID", None)
         t0 = time.monotonic()
         proc = subprocess.Popen(
-            argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-            text=True, env=env,
-        )  # fmt: skip
+            argv,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
         return proc, t0
 
     def measure(proc: subprocess.Popen[str], t0: float) -> dict[str, Any]:
         lines = _Lines(proc.stderr)
-        out: dict[str, Any] = {"ready_s": None, "start_s": None, "memory_ready_mb": None,
-                               "memory_plan_mb": None, "planned": False, "exit_status": None}  # fmt: skip
+        out: dict[str, Any] = {
+            "ready_s": None,
+            "start_s": None,
+            "memory_ready_mb": None,
+            "memory_plan_mb": None,
+            "planned": False,
+            "exit_status": None,
+        }
         deadline = t0 + _SPAWN_TIMEOUT_S
         sock.settimeout(1.0)
         while out["ready_s"] is None and time.monotonic() < deadline and proc.poll() is None:
@@ -325,10 +371,8 @@ def _start_run(
         out["memory_ready_mb"] = _proc_status_mb(proc.pid)
         said = lines.wait_for(lambda s: ": ready in " in s, 5.0)
         if said is not None:
-            try:
+            with suppress(IndexError, ValueError):
                 out["start_s"] = float(said.rsplit("ready in ", 1)[1].split()[0])
-            except (IndexError, ValueError):
-                pass
         if with_world:
             plan = lines.wait_for(lambda s: ": plan 1:" in s, _SPAWN_TIMEOUT_S + 2 * budget_s)
             if plan is not None:
@@ -360,22 +404,45 @@ def _closed_loop_case(
     timeout_s: float,
 ) -> dict[str, Any]:
     """One case of ``python -m sim_hw.closed_loop`` in a subprocess."""
-    argv = [sys.executable, "-m", "sim_hw.closed_loop", "--scenario", scenario,
-            "--seed", str(seed), "--budget-s", repr(budget_s), "--timeout-s", repr(timeout_s),
-            "--sim-limit-s", repr(SIM_LIMIT_S), "--sensing-range-m", repr(SENSING_RANGE_M),
-            "--json"]  # fmt: skip
+    argv = [
+        sys.executable,
+        "-m",
+        "sim_hw.closed_loop",
+        "--scenario",
+        scenario,
+        "--seed",
+        str(seed),
+        "--budget-s",
+        repr(budget_s),
+        "--timeout-s",
+        repr(timeout_s),
+        "--sim-limit-s",
+        repr(SIM_LIMIT_S),
+        "--sensing-range-m",
+        repr(SENSING_RANGE_M),
+        "--json",
+    ]
     if not closed_loop:
         argv.append("--open-loop")
     if not recording:
         argv.append("--no-recording")
-    base = {"scenario": scenario, "seed": seed, "mode": "closed" if closed_loop else "open",
-            "recording": recording, "cleared": False}  # fmt: skip
+    base = {
+        "scenario": scenario,
+        "seed": seed,
+        "mode": "closed" if closed_loop else "open",
+        "recording": recording,
+        "cleared": False,
+    }
     t0 = time.monotonic()
     try:
         r = subprocess.run(argv, capture_output=True, text=True, timeout=timeout_s + _CASE_GRACE_S)
     except subprocess.TimeoutExpired:
-        return {**base, "outcome": "timeout", "wall_s": round(time.monotonic() - t0, 3),
-                "error": "killed: the case did not end"}  # fmt: skip
+        return {
+            **base,
+            "outcome": "timeout",
+            "wall_s": round(time.monotonic() - t0, 3),
+            "error": "killed: the case did not end",
+        }
     if r.returncode != 0:
         tail = "\n".join(r.stderr.strip().splitlines()[-3:])
         return {**base, "outcome": "error", "error": tail or f"exit status {r.returncode}"}
@@ -418,11 +485,21 @@ def _wire_messages(scenario: str) -> list[tuple[str, bytes]]:
     stamper = Stamper("sim-hw", clock.now_ns)
     return [
         (keys.object_map(ROBOT_ID), stamper.seal(keys.object_map(ROBOT_ID), ObjectMap(mapped))),
-        (keys.pose(ROBOT_ID), stamper.seal(keys.pose(ROBOT_ID), PoseEstimate(
-            -0.5, 0.01, 0.02, (4e-6, 0.0, 0.0, 0.0, 4e-6, 0.0, 0.0, 0.0, 7.6e-5)))),
-        (keys.hw_state(ROBOT_ID), stamper.seal(keys.hw_state(ROBOT_ID), HardwareState(
-            1234, 1250, (60, 58, 70, 3000, 2900, 66, 61, 59), 3.9))),
-    ]  # fmt: skip
+        (
+            keys.pose(ROBOT_ID),
+            stamper.seal(
+                keys.pose(ROBOT_ID),
+                PoseEstimate(-0.5, 0.01, 0.02, (4e-6, 0.0, 0.0, 0.0, 4e-6, 0.0, 0.0, 0.0, 7.6e-5)),
+            ),
+        ),
+        (
+            keys.hw_state(ROBOT_ID),
+            stamper.seal(
+                keys.hw_state(ROBOT_ID),
+                HardwareState(1234, 1250, (60, 58, 70, 3000, 2900, 66, 61, 59), 3.9),
+            ),
+        ),
+    ]
 
 
 def _throughput_once(
@@ -494,11 +571,14 @@ def _flood_messages(scenario: str, now_ns: int, seed: int) -> list[tuple[str, by
     cov3 = (4e-6, 0.0, 0.0, 0.0, 4e-6, 0.0, 0.0, 0.0, 7.6e-5)
     state = HardwareState(1, 2, (60,) * 8, 3.9)
     a_pose = PoseEstimate(0.1, 0.0, 0.0, cov3)
-    unknown = ObjectMap(tuple(
-        MappedObject(f"thing-{i}", f"no-such-model-{i}", (0.1 * i, 0.0, 0.02),
-                     (0.0, 0.0, 0.0, 1.0), cov6)
-        for i in range(3)
-    ))  # fmt: skip
+    unknown = ObjectMap(
+        tuple(
+            MappedObject(
+                f"thing-{i}", f"no-such-model-{i}", (0.1 * i, 0.0, 0.02), (0.0, 0.0, 0.0, 1.0), cov6
+            )
+            for i in range(3)
+        )
+    )
     ahead, behind = now_ns + 30 * 10**9, max(0, now_ns - 60 * 10**9)
     good_map = encode(Envelope("sim-hw", 1, now_ns, unknown))
     out: list[tuple[str, bytes, str]] = []
@@ -510,6 +590,15 @@ def _flood_messages(scenario: str, now_ns: int, seed: int) -> list[tuple[str, by
         out.append((hw, encode(Envelope("sim-hw", i, behind, state)), "behind"))
         out.append((omap, encode(Envelope("sim-hw", i, now_ns, unknown)), "unknown objects"))
     return out
+
+
+def _drained(daemon: Any, timeout_s: float = 10.0) -> None:
+    """Wait until the daemon's loop has taken (or dropped) every message it accepted."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if daemon.processed + daemon.dropped >= daemon.transport.stats().received:
+            return
+        time.sleep(0.005)
 
 
 class _Flood:
@@ -530,7 +619,7 @@ class _Flood:
         step_s = 0.002
         while not self._stop.is_set():
             due = int((time.perf_counter() - t0) * self.rate)
-            while self.sent < due:
+            while self.sent < due and not self._stop.is_set():
                 key, data, _ = self.messages[self.sent % n]
                 self.transport.publish(key, data)
                 self.sent += 1
@@ -567,10 +656,15 @@ def _flood_section(
     from onboard.transport.memory import MemoryBus, MemoryTransport
 
     state = tmp / "flood-state"
-    config = load_config(None, [
-        f"robot.id={_toml(ROBOT_ID)}", f"world.scenario={_toml(scenario)}",
-        f"state.dir={_toml(str(state))}", f"recording.dir={_toml(str(state / 'recordings'))}",
-    ])  # fmt: skip
+    config = load_config(
+        None,
+        [
+            f"robot.id={_toml(ROBOT_ID)}",
+            f"world.scenario={_toml(scenario)}",
+            f"state.dir={_toml(str(state))}",
+            f"recording.dir={_toml(str(state / 'recordings'))}",
+        ],
+    )
     bus = MemoryBus()
     sender = MemoryTransport(bus, "sim-hw", clock=SimClock()).open()
     daemon = Daemon(
@@ -612,28 +706,50 @@ def _flood_section(
 
     def counters() -> dict[str, int]:
         st = daemon.transport.stats()
-        return {"accepted": st.received, "refused_by_transport": st.rejected,
-                "refused_by_daemon": daemon.refused, "dropped": daemon.dropped,
-                "processed": daemon.processed}  # fmt: skip
+        return {
+            "accepted": st.received,
+            "refused_by_transport": st.rejected,
+            "refused_by_daemon": daemon.refused,
+            "dropped": daemon.dropped,
+            "processed": daemon.processed,
+        }
+
+    def flood_doc(flood: _Flood, before: dict[str, int]) -> dict[str, Any]:
+        _drained(daemon)
+        after = counters()
+        return {
+            "flood_sent": flood.sent,
+            "flood_s": round(flood.elapsed_s, 4),
+            "flood_per_s": round(flood.achieved_per_s, 1),
+            **{k: after[k] - before[k] for k in after},
+        }
 
     try:
+        before = counters()
+        with _Flood(sender, messages, rate) as flood:
+            threading.Event().wait(_FLOOD_ALONE_S)  # what the flood reaches with no search
+        alone = flood_doc(flood, before)
         for _ in range(runs):
             r = session.plan(request)
-            quiet.append({"imagined_pushes": r.imagined_pushes, "wall_s": round(r.wall_s, 4),
-                          "pushes_per_s": round(r.imagined_pushes / r.wall_s, 3)})  # fmt: skip
+            quiet.append(
+                {
+                    "imagined_pushes": r.imagined_pushes,
+                    "wall_s": round(r.wall_s, 4),
+                    "pushes_per_s": round(r.imagined_pushes / r.wall_s, 3),
+                }
+            )
             tick()
             before = counters()
             with _Flood(sender, messages, rate) as flood:
                 r = session.plan(request)
-            time.sleep(0.1)  # let the daemon's loop take what is queued before counting
-            after = counters()
-            flooded.append({
-                "imagined_pushes": r.imagined_pushes, "wall_s": round(r.wall_s, 4),
-                "pushes_per_s": round(r.imagined_pushes / r.wall_s, 3),
-                "flood_sent": flood.sent, "flood_s": round(flood.elapsed_s, 4),
-                "flood_per_s": round(flood.achieved_per_s, 1),
-                **{k: after[k] - before[k] for k in after},
-            })  # fmt: skip
+            flooded.append(
+                {
+                    "imagined_pushes": r.imagined_pushes,
+                    "wall_s": round(r.wall_s, 4),
+                    "pushes_per_s": round(r.imagined_pushes / r.wall_s, 3),
+                    **flood_doc(flood, before),
+                }
+            )
             tick()
     finally:
         daemon.request_stop()
@@ -651,6 +767,7 @@ def _flood_section(
         "iterations": iterations,
         "flood_rate_asked_per_s": rate,
         "flood_mix": {k: round(v / len(messages), 4) for k, v in kinds.items()},
+        "flood_alone": alone,
         "quiet": quiet,
         "flooded": flooded,
         "median_pushes_per_s_quiet": _round(q, 3),
@@ -732,43 +849,84 @@ def _targets(doc: dict[str, Any], budget_s: float) -> list[dict[str, Any]]:
     out = []
     s = doc["startup"]
     r = s["median_ready_s"]
-    out.append(_target(f"start to READY ≤ {READY_TARGET_S:g} s", r,
-                       None if r is None else r <= READY_TARGET_S, unit="s"))  # fmt: skip
+    out.append(
+        _target(
+            f"start to READY ≤ {READY_TARGET_S:g} s",
+            r,
+            None if r is None else r <= READY_TARGET_S,
+            unit="s",
+        )
+    )
     m = doc["memory"]
-    peak = m["median_vmhwm_plan_mb"] if m["median_vmhwm_plan_mb"] is not None else (
-        m["median_vmhwm_ready_mb"])  # fmt: skip
-    out.append(_target(f"resident memory ≤ {MEMORY_TARGET_MB:g} MB (peak, after a plan)", peak,
-                       None if peak is None else peak <= MEMORY_TARGET_MB, unit="MB"))  # fmt: skip
+    peak = (
+        m["median_vmhwm_plan_mb"]
+        if m["median_vmhwm_plan_mb"] is not None
+        else (m["median_vmhwm_ready_mb"])
+    )
+    out.append(
+        _target(
+            f"resident memory ≤ {MEMORY_TARGET_MB:g} MB (peak, after a plan)",
+            peak,
+            None if peak is None else peak <= MEMORY_TARGET_MB,
+            unit="MB",
+        )
+    )
     rec = doc["recording"]
     o = rec["overhead"]
-    out.append(_target(f"recording overhead ≤ {RECORDING_TARGET:.0%} (per message)", o,
-                       None if o is None else o <= RECORDING_TARGET, unit="ratio"))  # fmt: skip
+    out.append(
+        _target(
+            f"recording overhead ≤ {RECORDING_TARGET:.0%} (per message)",
+            o,
+            None if o is None else o <= RECORDING_TARGET,
+            unit="ratio",
+        )
+    )
     d = rec["daemon"]
     if d is not None:
         o = d["overhead"]
-        out.append(_target(
-            f"recording overhead ≤ {RECORDING_TARGET:.0%} (the daemon's per-tick work)", o,
-            None if o is None else o <= RECORDING_TARGET, unit="ratio"))  # fmt: skip
+        out.append(
+            _target(
+                f"recording overhead ≤ {RECORDING_TARGET:.0%} (the daemon's per-tick work)",
+                o,
+                None if o is None else o <= RECORDING_TARGET,
+                unit="ratio",
+            )
+        )
     fl = doc["flood"]
     fewer = fl["fewer"]
-    out.append(_target(
-        f"at most {FLOOD_TARGET:.0%} fewer imagined pushes/s under a flood "
-        f"of {fl['flood_rate_asked_per_s']}/s (achieved {fl['median_flood_per_s']}/s)",
-        fewer, None if fewer is None else fewer <= FLOOD_TARGET, unit="fraction"))  # fmt: skip
+    out.append(
+        _target(
+            f"at most {FLOOD_TARGET:.0%} fewer imagined pushes/s under a flood "
+            f"of {fl['flood_rate_asked_per_s']}/s (achieved {fl['median_flood_per_s']}/s)",
+            fewer,
+            None if fewer is None else fewer <= FLOOD_TARGET,
+            unit="fraction",
+        )
+    )
     fp = doc["first_plan"]
     if fp is not None:
         v = fp["median_map_to_plan_s"]
-        out.append(_target(
-            f"map showing the blockage to first plan ≤ budget + "
-            f"{PLAN_LATENCY_MARGIN_S * 1000:.0f} ms ({budget_s + PLAN_LATENCY_MARGIN_S:g} s)",
-            v, None if v is None else v <= budget_s + PLAN_LATENCY_MARGIN_S, unit="s"))  # fmt: skip
+        out.append(
+            _target(
+                f"map showing the blockage to first plan ≤ budget + "
+                f"{PLAN_LATENCY_MARGIN_S * 1000:.0f} ms ({budget_s + PLAN_LATENCY_MARGIN_S:g} s)",
+                v,
+                None if v is None else v <= budget_s + PLAN_LATENCY_MARGIN_S,
+                unit="s",
+            )
+        )
     cl = doc["closed_loop"]
     if cl is not None and "closed" in cl["summary"]:
         v = cl["summary"]["closed"]["cleared_rate_of_planned"]
-        out.append(_target(
-            f"closed loop clears ≥ {CLOSED_LOOP_TARGET:.0%} of the cases whose first plan "
-            "reaches the goal", v, None if v is None else v >= CLOSED_LOOP_TARGET,
-            unit="rate"))  # fmt: skip
+        out.append(
+            _target(
+                f"closed loop clears ≥ {CLOSED_LOOP_TARGET:.0%} of the cases whose first plan "
+                "reaches the goal",
+                v,
+                None if v is None else v >= CLOSED_LOOP_TARGET,
+                unit="rate",
+            )
+        )
     return out
 
 
@@ -776,70 +934,84 @@ def _fmt(x: Any, spec: str = "") -> str:
     return "-" if x is None else format(x, spec)
 
 
-def format_figures(doc: dict[str, Any]) -> list[str]:
-    """The document's figures as the human table: one line per measure, the targets,
-    then the closed-loop matrix."""
-    lines = []
-    cfg = doc["config"]
-    lines.append(
-        f"onboard bench daemon: probe scenario {cfg['probe_scenario']}, runs {cfg['runs']}, "
-        f"seeds {cfg['seeds']}, budget {cfg['budget_s']:g} s; load average "
-        f"{' '.join(f'{x:.2f}' for x in cfg['load_average_start'] or [])} at the start, "
-        f"{' '.join(f'{x:.2f}' for x in cfg['load_average_end'] or [])} at the end "
-        f"({cfg['cpus']} CPUs)"
-    )
+def _figure_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """(measure, value, detail) per line of :func:`format_figures`."""
     s, m, rec, fl = doc["startup"], doc["memory"], doc["recording"], doc["flood"]
-    rows: list[tuple[str, str, str]] = [
+    rows = [
         ("start to READY (spawn → READY=1)", f"{_fmt(s['median_ready_s'], '.3f')} s",
-         f"in-process start {_fmt(s['median_start_s'], '.3f')} s"),
-        ("memory after READY (VmRSS / VmHWM)",
+         f"python alone {_fmt(s['median_python_s'], '.3f')} s, with the daemon's imports "
+         f"{_fmt(s['median_imports_s'], '.3f')} s; Daemon.start "
+         f"{_fmt(s['median_start_s'], '.3f')} s"),
+        ("memory after READY, VmRSS / VmHWM",
          f"{_fmt(m['median_vmrss_ready_mb'])} / {_fmt(m['median_vmhwm_ready_mb'])} MB", ""),
-        ("memory after a plan (VmRSS / VmHWM)",
+        ("memory after a plan, VmRSS / VmHWM",
          f"{_fmt(m['median_vmrss_plan_mb'])} / {_fmt(m['median_vmhwm_plan_mb'])} MB", ""),
-        ("validated msgs/s, recorded / not", f"{_fmt(rec['median_recorded_msgs_per_s'], '.0f')}"
-         f" / {_fmt(rec['median_plain_msgs_per_s'], '.0f')}",
-         f"overhead {_fmt(rec['overhead'], '+.1%')}, "
-         f"{_fmt(rec['median_bytes_per_message'], '.0f')} B/message recorded"),
+        ("validated msgs/s, recorded / not",
+         f"{_fmt(rec['median_recorded_msgs_per_s'], '.0f')} / "
+         f"{_fmt(rec['median_plain_msgs_per_s'], '.0f')}",
+         f"{_fmt(rec['overhead'], '+.1%')} time per message; "
+         f"{_fmt(rec['median_bytes_per_message'], '.0f')} B recorded per message"),
     ]  # fmt: skip
     d = rec["daemon"]
     if d is not None:
         rows.append((
-            "daemon per-tick CPU, ms per sim s, rec / not",
+            "daemon per-tick CPU ms/sim s, rec / not",
             f"{_fmt(d['median_work_cpu_ms_per_sim_s_recorded'], '.1f')} / "
             f"{_fmt(d['median_work_cpu_ms_per_sim_s_plain'], '.1f')}",
-            f"overhead {_fmt(d['overhead'], '+.1%')}; wall per sim s "
+            f"{_fmt(d['overhead'], '+.1%')}; wall per sim s "
             f"{_fmt(d['median_wall_per_sim_s_recorded'], '.3f')} / "
             f"{_fmt(d['median_wall_per_sim_s_plain'], '.3f')} ({d['scenario']})",
         ))  # fmt: skip
+    alone = fl.get("flood_alone") or {}
     rows.append((
-        "imagined pushes/s, flood / quiet",
+        "imagined pushes/s, flooded / quiet",
         f"{_fmt(fl['median_pushes_per_s_flooded'], '.1f')} / "
         f"{_fmt(fl['median_pushes_per_s_quiet'], '.1f')}",
-        f"ratio {_fmt(fl['ratio'], '.3f')}; flood {_fmt(fl['median_flood_per_s'], '.0f')} msgs/s "
-        f"achieved of {fl['flood_rate_asked_per_s']} asked",
+        f"ratio {_fmt(fl['ratio'], '.3f')}; flood {_fmt(fl['median_flood_per_s'], '.0f')}/s "
+        f"achieved of {fl['flood_rate_asked_per_s']}/s (alone "
+        f"{_fmt(alone.get('flood_per_s'), '.0f')}/s)",
     ))  # fmt: skip
     fp = doc["first_plan"]
     if fp is not None:
         rows.append((
             "map showing the blockage → first plan",
             f"{_fmt(fp['median_map_to_plan_s'], '.3f')} s",
-            f"max {_fmt(fp['max_map_to_plan_s'], '.3f')} s; the search itself "
-            f"{_fmt(fp['median_search_wall_s'], '.3f')} s ({fp['cases']} closed-loop cases)",
+            f"max {_fmt(fp['max_map_to_plan_s'], '.3f')} s; the session's plan call "
+            f"{_fmt(fp['median_session_plan_s'], '.3f')} s: probing "
+            f"{_fmt(fp['median_probe_s'], '.3f')} s, search "
+            f"{_fmt(fp['median_search_wall_s'], '.3f')} s ({fp['cases']} cases)",
         ))  # fmt: skip
     cl = doc["closed_loop"]
-    if cl is not None:
-        for mode in ("closed", "open"):
-            sm = cl["summary"].get(mode)
-            if sm is None:
-                continue
-            rows.append((
-                f"{mode} loop: cleared (of planned)",
-                f"{sm['cleared']}/{sm['cases']} ({sm['cleared_of_planned']}/{sm['planned']})",
-                f"{_fmt(sm['cleared_rate'], '.0%')} ({_fmt(sm['cleared_rate_of_planned'], '.0%')})"
-                f"; way cleared {sm['way_cleared']}; median replans "
-                f"{_fmt(sm['median_replans'], 'g')}, pushes {_fmt(sm['median_pushes'], 'g')}, sim "
-                f"{_fmt(sm['median_sim_s'], '.1f')} s, wall {_fmt(sm['median_wall_s'], '.1f')} s",
-            ))  # fmt: skip
+    for mode in ("closed", "open"):
+        sm = None if cl is None else cl["summary"].get(mode)
+        if sm is None:
+            continue
+        rows.append((
+            f"{mode} loop: cleared (of planned)",
+            f"{sm['cleared']}/{sm['cases']} ({sm['cleared_of_planned']}/{sm['planned']})",
+            f"{_fmt(sm['cleared_rate'], '.0%')} ({_fmt(sm['cleared_rate_of_planned'], '.0%')}); "
+            f"way cleared {sm['way_cleared']}; median replans {_fmt(sm['median_replans'], 'g')}, "
+            f"pushes {_fmt(sm['median_pushes'], 'g')}, sim {_fmt(sm['median_sim_s'], '.1f')} s, "
+            f"wall {_fmt(sm['median_wall_s'], '.1f')} s",
+        ))  # fmt: skip
+    return rows
+
+
+def format_figures(doc: dict[str, Any]) -> list[str]:
+    """The document's figures as the human table: one line per measure, the targets,
+    then the closed-loop matrix."""
+    cfg = doc["config"]
+
+    def load(xs: list[float] | None) -> str:
+        return " ".join(f"{x:.2f}" for x in xs) if xs else "-"
+
+    lines = [
+        f"onboard bench daemon: probe scenario {cfg['probe_scenario']}, runs {cfg['runs']}, "
+        f"seeds {cfg['seeds']}, budget {cfg['budget_s']:g} s; load average "
+        f"{load(cfg['load_average_start'])} at the start, {load(cfg['load_average_end'])} at "
+        f"the end ({cfg['cpus']} CPUs)"
+    ]
+    rows = _figure_rows(doc)
     width = max(len(r[0]) for r in rows)
     vwidth = max(len(r[1]) for r in rows)
     lines += [f"{a:<{width}}  {b:>{vwidth}}  {c}".rstrip() for a, b, c in rows]
@@ -847,10 +1019,9 @@ def format_figures(doc: dict[str, Any]) -> list[str]:
     for t in doc["targets"]:
         verdict = "not judged" if t["met"] is None else ("met" if t["met"] else "MISSED")
         lines.append(f"[{verdict}] {t['target']}: {_fmt(t['value'])}")
+    cl = doc["closed_loop"]
     if cl is not None and cl["cases"]:
-        lines.append("")
-        lines.append(_CASE_HEADER)
-        lines += [_case_line(c) for c in cl["cases"]]
+        lines += ["", _CASE_HEADER, *(_case_line(c) for c in cl["cases"])]
     return lines
 
 
@@ -873,7 +1044,7 @@ def run(args: argparse.Namespace) -> int:
     probe = max(names, key=lambda n: (counts[n], -names.index(n)))
     runs, seeds = args.runs, args.seeds
     matrix = [(n, s, mode) for n in names for s in range(seeds) for mode in (True, False)]
-    total = 2 * runs + 1  # start runs; throughput pairs; flood pairs (one tick per arm)
+    # progress: start runs; throughput pairs; flood pairs; daemon recording pairs; cases
     total = runs + 2 * runs + 2 * runs + (2 * runs + len(matrix) if with_world else 0)
     bar = tqdm(total=total, desc="daemon", file=sys.stderr)
 
@@ -889,7 +1060,11 @@ def run(args: argparse.Namespace) -> int:
             for k in range(runs):
                 d = tmp_root / f"start-{k}"
                 d.mkdir()
-                starts.append(_start_run(probe, k, args.budget_s, d, with_world=with_world))
+                start = _start_run(probe, k, args.budget_s, d, with_world=with_world)
+                # where the time goes: the interpreter alone, then with the daemon's imports
+                start["python_s"] = _python_s("pass")
+                start["imports_s"] = _python_s(_IMPORTS)
+                starts.append(start)
                 tick()
             # 3: validated and recorded messages per second
             bar.set_description("recording overhead")
@@ -904,13 +1079,25 @@ def run(args: argparse.Namespace) -> int:
                 pairs.append((rec, plain))
             daemon_pairs: list[tuple[dict[str, Any], dict[str, Any]]] = []
             if with_world:
-                rec_scenario = probe if counts[probe] <= 3 else names[0]
+                rec_scenario = "two-boxes" if "two-boxes" in names else names[0]
                 for k in range(runs):
-                    on = _closed_loop_case(rec_scenario, k, closed_loop=True, recording=True,
-                                           budget_s=args.budget_s, timeout_s=args.timeout_s)  # fmt: skip
+                    on = _closed_loop_case(
+                        rec_scenario,
+                        k,
+                        closed_loop=True,
+                        recording=True,
+                        budget_s=args.budget_s,
+                        timeout_s=args.timeout_s,
+                    )
                     tick()
-                    off = _closed_loop_case(rec_scenario, k, closed_loop=True, recording=False,
-                                            budget_s=args.budget_s, timeout_s=args.timeout_s)  # fmt: skip
+                    off = _closed_loop_case(
+                        rec_scenario,
+                        k,
+                        closed_loop=True,
+                        recording=False,
+                        budget_s=args.budget_s,
+                        timeout_s=args.timeout_s,
+                    )
                     tick()
                     daemon_pairs.append((on, off))
             # 4: planning under a flood
@@ -922,9 +1109,16 @@ def run(args: argparse.Namespace) -> int:
                 bar.set_description("closed/open loop")
                 for n, seed, closed in matrix:
                     bar.set_postfix_str(f"{n} seed {seed} {'closed' if closed else 'open'}")
-                    cases.append(_closed_loop_case(n, seed, closed_loop=closed, recording=True,
-                                                   budget_s=args.budget_s,
-                                                   timeout_s=args.timeout_s))  # fmt: skip
+                    cases.append(
+                        _closed_loop_case(
+                            n,
+                            seed,
+                            closed_loop=closed,
+                            recording=True,
+                            budget_s=args.budget_s,
+                            timeout_s=args.timeout_s,
+                        )
+                    )
                     tick()
         for line in native:
             print(line, file=sys.stderr)
@@ -995,12 +1189,15 @@ def _document(
                 _median([b.get("wall_per_sim_s") for _, b in daemon_pairs])
             ),
             "median_recording_bytes_per_sim_s": _round(
-                _median([
-                    a["recording_bytes"] / a["sim_s"]
-                    for a, _ in daemon_pairs
-                    if a.get("recording_bytes") is not None and a.get("sim_s")
-                ]), 1,
-            ),  # fmt: skip
+                _median(
+                    [
+                        a["recording_bytes"] / a["sim_s"]
+                        for a, _ in daemon_pairs
+                        if a.get("recording_bytes") is not None and a.get("sim_s")
+                    ]
+                ),
+                1,
+            ),
         }
     closed = [c for c in cases if c.get("mode") == "closed"]
     lat = [c.get("map_to_plan_s") for c in closed if c.get("map_to_plan_s") is not None]
@@ -1015,6 +1212,12 @@ def _document(
             ),
             "median_search_wall_s": _round(
                 _median([(c.get("first_search") or {}).get("wall_s") for c in closed])
+            ),
+            "median_probe_s": _round(
+                _median([(c.get("first_session_plan") or {}).get("probe_s") for c in closed])
+            ),
+            "median_session_plan_s": _round(
+                _median([(c.get("first_session_plan") or {}).get("call_s") for c in closed])
             ),
             "target_s": round(args.budget_s + PLAN_LATENCY_MARGIN_S, 4),
         }
@@ -1040,6 +1243,8 @@ def _document(
             "runs": starts,
             "median_ready_s": _round(_median([s.get("ready_s") for s in starts])),
             "median_start_s": _round(_median([s.get("start_s") for s in starts])),
+            "median_python_s": _round(_median([s.get("python_s") for s in starts])),
+            "median_imports_s": _round(_median([s.get("imports_s") for s in starts])),
             "target_s": READY_TARGET_S,
         },
         "memory": {

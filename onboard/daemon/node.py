@@ -78,15 +78,19 @@ from onboard.obstruction.experience import ExperienceMemory
 from onboard.obstruction.imagination import Imagination, ImaginedState
 from onboard.obstruction.plan import describe_push
 from onboard.obstruction.session import PlanningSession, PlanRequest, PlanResult
+from onboard.obstruction.utility import UtilityEvaluator
 from onboard.obstruction.world import ObstructionScene, PlacedObject
 
 __all__ = ["DaemonLogic", "Outputs", "PlanBudget"]
 
 _NS = 1_000_000_000
 STATUS_PERIOD_S = 1.0
-_BLOCKAGE_CHECK_S = 0.5  # how often the way is judged again while idle
+_BLOCKAGE_CHECK_S = 0.5  # how often the way to the goal is checked while driving
+_DRIVE_MARGIN_M = 0.01
+_MAX_BACKOFFS = 3  # reversals out of a pocket before the way counts as blocked
+_BACKOFF_S = 1.0
+_BACKOFF_SPEED_FRACTION = 0.3
 _MAPS_TO_START = 2
-_GOAL_TOLERANCE_M = 0.03
 
 
 class Outputs(Protocol):
@@ -141,6 +145,7 @@ class _MapWorld:
 class _Plan:
     index: int
     result: PlanResult
+    actions: tuple[PushAction, ...]  # the pushes to execute: the plan's most useful prefix
     scene: ObstructionScene
     predicted: list[ImaginedState]  # the state after each push, as imagined
     world: _MapWorld
@@ -182,6 +187,10 @@ class DaemonLogic:
         self.hw = RemoteEPuck(spec)
         self.tracker = ObjectTracker()
         self.evaluator = Imagination(template, robot=spec).evaluator
+        # Drives to the goal prefer passages with a margin on each side: a robot that
+        # follows a path it fits exactly brushes the objects beside it.
+        a = template.arena
+        self.roomy = UtilityEvaluator(a, spec.width_m + 2 * _DRIVE_MARGIN_M, a.resolution_m)
         self.state = DaemonState.STARTING
         self.detail = "waiting for the pose, the hardware state and the map"
         self.now_ns: int | None = None
@@ -189,13 +198,13 @@ class DaemonLogic:
         self._last_status_ns: int | None = None
         self._maps = 0
         self._utility = 0.0
-        self._last_check_ns: int | None = None
         self._last_drive_try_ns: int | None = None
+        self._backoff_until_ns: int | None = None
+        self._backoffs = 0
         self._plan: _Plan | None = None
         self._executor: PushExecutor | None = None
         self._settle_until_ns: int | None = None
         self._drive: FollowPath | None = None
-        self._drive_outcome: Status | None = None
         self._cleared_scene: tuple[PlanResult, ObstructionScene] | None = None
         self.plans = 0
         self.pushes = 0
@@ -281,26 +290,16 @@ class DaemonLogic:
                 self._judge_way()
         elif s is DaemonState.IDLE:
             self._drive_to_goal()
-            if self._check_due():
-                self._judge_way()
         elif s is DaemonState.BLOCKED:
             self._start_plan()
         elif s is DaemonState.EXECUTING:
             self._execute()
         elif s is DaemonState.CLEARED:
             self._drive_to_goal()
-            if self._check_due() and not self.at_goal():
-                self._judge_way()  # objects come into view as the robot goes on
         elif s is DaemonState.FAILED:
             self.hw.set_wheel_speeds(0, 0)
         self.out.publish(keys.hw_cmd(self.robot_id), self.hw.command())
         self._maybe_status()
-
-    def _check_due(self) -> bool:
-        due = self._last_check_ns is None or (self.now_ns or 0) - self._last_check_ns >= ns_from_s(
-            _BLOCKAGE_CHECK_S
-        )
-        return due
 
     # -- judging the way ------------------------------------------------------------------
     def fused_objects(self) -> list[PlacedObject]:
@@ -335,7 +334,6 @@ class DaemonLogic:
         return float(self.evaluator.widest_path(polys).score)
 
     def _judge_way(self) -> None:
-        self._last_check_ns = self.now_ns
         self._utility = u = self._way_utility()
         if u >= 1.0:
             if self.state is DaemonState.STARTING:
@@ -343,7 +341,6 @@ class DaemonLogic:
         else:
             self.hw.set_wheel_speeds(0, 0)
             self._drive = None
-            self._drive_outcome = None
             self._set_state(DaemonState.BLOCKED, f"the way is blocked (utility {u:.2f})")
             self.out.decide(
                 "blockage",
@@ -376,12 +373,20 @@ class DaemonLogic:
         )
         result = self.session.plan(request)
         self.plans += 1
-        predicted = []
+        predicted, utilities = [], []
         with Imagination(scene, robot=self.spec) as im:
             state = result.initial_state
             for a in result.actions:
                 state = im.push(state, a).state
                 predicted.append(state)
+                utilities.append(im.utility(state).score)
+        # The search judges a plan from the states it met on the way, which may be other
+        # nodes' (transplanted); replayed from the scene as observed, the plan may do
+        # less. Execute the prefix that does most: its last pushes add nothing.
+        actions = list(result.actions)
+        if utilities:
+            best = max(range(len(utilities)), key=lambda i: (utilities[i], -i))
+            actions, predicted = actions[: best + 1], predicted[: best + 1]
         doc = {
             "index": k,
             "algo": request.algo,
@@ -404,6 +409,9 @@ class DaemonLogic:
             "scene": scene.to_dict(),
             "stopped_by": result.stats.stopped_by,
         }
+        replayed_u = utilities[len(actions) - 1] if actions else result.initial_utility
+        doc["replayed_utility"] = round(replayed_u, 4)  # of the pushes to be executed
+        doc["executed_actions"] = len(actions)
         if result.recall is not None:
             self.out.decide("recall", self._t(), {"index": k, **result.recall.to_dict()})
         self.out.decide(
@@ -412,11 +420,25 @@ class DaemonLogic:
             {"index": k, "wall_s": round(result.wall_s, 3), **result.stats.to_json()},
         )
         self.out.decide("plan", self._t(), doc)
-        if not result.actions or result.predicted_utility <= result.initial_utility:
-            self.hw.set_wheel_speeds(0, 0)
-            self._set_state(DaemonState.FAILED, "no plan opens the way")
+        if not actions and result.initial_utility >= 1.0:
+            # Nothing to push: the way is open as the map now shows it (its objects'
+            # estimates move with the noise of the map). Drive on.
+            self._utility = result.initial_utility
+            self._set_state(DaemonState.CLEARED if self.pushes else DaemonState.IDLE,
+                            f"the way is open (utility {result.initial_utility:.2f})")  # fmt: skip
             return
-        self._plan = _Plan(k, result, scene, predicted, _MapWorld(self, scene))
+        if not actions or replayed_u <= result.initial_utility + 1e-9:
+            # Another search (the next seed) may find what this one did not.
+            why = "the search found no pushes that widen the way"
+            if self.replans >= self.config.execution.max_replans:
+                self.hw.set_wheel_speeds(0, 0)
+                self._set_state(DaemonState.FAILED, f"{why}; no replans left")
+                return
+            self.replans += 1
+            self.out.decide("replan", self._t(), {"plan": k, "after_push": None, "why": why})
+            self._set_state(DaemonState.BLOCKED, why)
+            return
+        self._plan = _Plan(k, result, tuple(actions), scene, predicted, _MapWorld(self, scene))
         if self._cleared_scene is None:
             self._cleared_scene = (result, scene)  # the scene as found: what is remembered
         self._begin_push()
@@ -424,12 +446,12 @@ class DaemonLogic:
     def _begin_push(self) -> None:
         plan = self._plan
         assert plan is not None
-        push = plan.result.actions[plan.next_push]
+        push = plan.actions[plan.next_push]
         self._executor = PushExecutor(self.hw, plan.world, [push])
         oid = plan.scene.objects[push.object_index].spec.object_id
         self._set_state(
             DaemonState.EXECUTING,
-            f"push {plan.next_push + 1}/{len(plan.result.actions)}: {describe_push(push, oid)}",
+            f"push {plan.next_push + 1}/{len(plan.actions)}: {describe_push(push, oid)}",
         )
 
     def _execute(self) -> None:
@@ -479,7 +501,7 @@ class DaemonLogic:
             {
                 "plan": plan.index,
                 "push": k,
-                "action": plan.result.actions[k].name,
+                "action": plan.actions[k].name,
                 **record.to_dict(),
                 "imagined": _state_doc(imagined),
                 "observed": _state_doc(observed),
@@ -491,7 +513,7 @@ class DaemonLogic:
             },
         )
         plan.next_push += 1
-        done = plan.next_push >= len(plan.result.actions)
+        done = plan.next_push >= len(plan.actions)
         if way >= 1.0 and (done or diverged):
             self._cleared()
         elif diverged or done:
@@ -546,10 +568,8 @@ class DaemonLogic:
     def at_goal(self) -> bool:
         pose = self.hw.pose()
         x0, x1, y0, y1 = self.template.arena.goal
-        cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-        return math.hypot(pose.x_m - cx, pose.y_m - cy) <= _GOAL_TOLERANCE_M or (
-            x0 <= pose.x_m <= x1 and y0 <= pose.y_m <= y1 and self._drive_outcome is Status.SUCCESS
-        )  # fmt: skip
+        # In the goal region is at the goal (the utility measures the way into it).
+        return x0 <= pose.x_m <= x1 and y0 <= pose.y_m <= y1
 
     def _goal_points(self) -> list[tuple[float, float]]:
         """Where in the goal region to drive: its centre first, then the points of a
@@ -563,49 +583,96 @@ class DaemonLogic:
         grid = sorted(((float(x), float(y)) for x in xs for y in ys), key=lambda p: math.dist(p, c))
         return [c, *grid]
 
+    def _goal_path(self) -> tuple[tuple[float, float], Any]:
+        """The first point of the goal region the robot can drive to from where it is,
+        and the drive (unreachable when none is)."""
+        pose = self.hw.pose()
+        polys = [o.footprint() for o in self.fused_objects()]
+        goal, reach = (0.0, 0.0), None
+        # After a push (or a bump on the way) the robot touches an object: the drive
+        # starts from the nearest free cell, 3 cm away as the imagination's approaches
+        # do, or up to a robot's width when it is pressed into a corner of footprints.
+        for evaluator in (self.roomy, self.evaluator):
+            for snap_m in (0.03, 0.06, self.spec.width_m):
+                for goal in self._goal_points():
+                    reach = evaluator.reachable(
+                        polys, (pose.x_m, pose.y_m), goal, snap_m=snap_m, with_path=True
+                    )
+                    if reach.reachable and reach.path is not None:
+                        return goal, reach
+        return goal, reach
+
     def _drive_to_goal(self) -> None:
-        if self._drive is None:
-            now = self.now_ns or 0
-            if self._last_drive_try_ns is not None and now - self._last_drive_try_ns < ns_from_s(
-                _BLOCKAGE_CHECK_S
-            ):
-                return
+        """Drive on to the goal region; every half second check that it can still be
+        reached from where the robot is (objects come into view, a bumped object moves):
+        when it cannot, the way is blocked again."""
+        if self.at_goal():
+            if self._drive is not None or self.detail != "at the goal":
+                if self._drive is not None:
+                    self._drive.stop()
+                self._drive = None
+                self.hw.set_wheel_speeds(0, 0)
+                self.detail = "at the goal"
+                self.out.decide("arrived", self._t(), {"pose": _pose_doc(self.hw.pose())})
+            return
+        now = self.now_ns or 0
+        if self._backoff_until_ns is not None:
+            if now < self._backoff_until_ns:
+                return  # reversing out of a pocket (below)
+            self._backoff_until_ns = None
+            self.hw.set_wheel_speeds(0, 0)
+            self._last_drive_try_ns = None
+        due = self._last_drive_try_ns is None or now - self._last_drive_try_ns >= ns_from_s(
+            _BLOCKAGE_CHECK_S
+        )
+        if due:
             self._last_drive_try_ns = now
-            pose = self.hw.pose()
-            polys = [o.footprint() for o in self.fused_objects()]
-            goal, reach = (0.0, 0.0), None
-            for goal in self._goal_points():
-                # After a push the robot touches the object it pushed: start from the
-                # nearest free cell within 3 cm, as the imagination's approaches do.
-                reach = self.evaluator.reachable(
-                    polys, (pose.x_m, pose.y_m), goal, snap_m=0.03, with_path=True
-                )
-                if reach.reachable and reach.path is not None:
-                    break
-            if reach is None or not reach.reachable or reach.path is None:
-                self.hw.set_wheel_speeds(0, 0)
-                if self.detail != "the goal cannot be reached from here":
-                    self.detail = "the goal cannot be reached from here"
-                    self.out.decide("drive", self._t(), {"to": list(goal), "reachable": False})
+            goal, reach = self._goal_path()
+            trapped = reach is None or not reach.reachable or reach.path is None
+            if trapped and self._backoffs < _MAX_BACKOFFS and self._way_utility() >= 1.0:
+                # The way is open, yet not from here: the robot is pressed into a pocket
+                # of objects (it bumped one on the way). Reverse out of it and look again.
+                self._backoffs += 1
+                if self._drive is not None:
+                    self._drive.stop()
+                self._drive = None
+                v = -_BACKOFF_SPEED_FRACTION * self.spec.max_steps_per_s
+                self.hw.set_wheel_speeds(v, v)
+                self._backoff_until_ns = now + ns_from_s(_BACKOFF_S)
+                self.out.decide("backoff", self._t(), {"count": self._backoffs})
                 return
-            self._drive = FollowPath(
-                self.hw, np.asarray(reach.path, dtype=float), name="to the goal"
-            )
-            self.out.decide(
-                "drive",
-                self._t(),
-                {"to": [round(goal[0], 4), round(goal[1], 4)], "reachable": True,
-                 "length_m": round(float(reach.length_m), 4)},
-            )  # fmt: skip
-        if self._drive_outcome is None:
-            status = self._drive.tick(self.now_s)
-            if status is not Status.RUNNING:
-                self._drive.stop()
+            if trapped:
+                if self._drive is not None:
+                    self._drive.stop()
+                self._drive = None
                 self.hw.set_wheel_speeds(0, 0)
-                self._drive_outcome = status
-                if status is Status.SUCCESS:
-                    self.detail = "at the goal"
-                    self.out.decide("arrived", self._t(), {"pose": _pose_doc(self.hw.pose())})
+                self._utility = self._way_utility()
+                self._set_state(DaemonState.BLOCKED, "the goal cannot be reached from here")
+                self.out.decide(
+                    "blockage",
+                    self._t(),
+                    {"utility": round(self._utility, 4), "reachable": False,
+                     "objects": [o.spec.object_id for o in self.fused_objects()]},
+                )  # fmt: skip
+                return
+            if self._drive is None:
+                self._drive = FollowPath(
+                    self.hw, np.asarray(reach.path, dtype=float), name="to the goal"
+                )
+                self.out.decide(
+                    "drive",
+                    self._t(),
+                    {"to": [round(goal[0], 4), round(goal[1], 4)],
+                     "length_m": round(float(reach.length_m), 4)},
+                )  # fmt: skip
+        if self._drive is None:
+            return
+        status = self._drive.tick(self.now_s)
+        if status is not Status.RUNNING:
+            self._drive.stop()
+            self.hw.set_wheel_speeds(0, 0)
+            self._drive = None  # short of the goal region: the next check drives again
+            self.out.decide("drive", self._t(), {"outcome": status.value, "retry": True})
 
     # -- state and status -----------------------------------------------------------------------
     def _t(self) -> int:
