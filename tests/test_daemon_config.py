@@ -86,6 +86,7 @@ dir = "/var/log/onboard"
 max_bytes = 2097152
 max_duration_s = 60
 chunk_bytes = 4096
+rejections_per_key_s = 7
 
 [wire]
 max_future_s = 0.25

@@ -298,6 +298,39 @@ def _recorded_session(buf: io.BytesIO) -> tuple[bytes, bytes, bytes]:
     return sent, pose, garbage
 
 
+def test_a_flood_of_refused_messages_is_recorded_up_to_the_limit_and_counted_beyond():
+    from onboard.transport.recorded import SUPPRESSED_TOPIC
+
+    bus = MemoryBus()
+    clock = ManualClock(5 * 10**9)
+    buf = io.BytesIO()
+    with McapRecorder(buf) as rec:
+        daemon = RecordedTransport(
+            MemoryTransport(bus, "daemon", clock=clock), rec, rejections_per_key_s=3
+        ).open()
+        refused = []
+        daemon.subscribe(keys.pose("e1"), lambda m: None, on_reject=refused.append)
+        sim = _node(bus, "sim", 0)
+        for _ in range(10):
+            sim.publish(keys.pose("e1"), b"\x92\x01\x02")
+        clock.set_ns(6 * 10**9)  # the next second: its first refusal closes the last one's
+        sim.publish(keys.pose("e1"), b"\x92\x01\x02")
+        for _ in range(3):  # closing writes what the last second suppressed
+            sim.publish(keys.pose("e1"), b"\x92\x01\x02")
+        daemon.close()
+    assert len(refused) == 14 and daemon.stats().rejected == 14  # every one counted
+    assert daemon.rejections_suppressed == 8
+    msgs = list(read_messages(buf.getvalue(), log_time_order=False))
+    topics = [m.topic for m in msgs]
+    assert topics.count(rejected_topic("onboard/e1/pose")) == 6
+    assert topics.count(REJECTIONS_TOPIC) == 6
+    summaries = [m.payload for m in msgs if m.topic == SUPPRESSED_TOPIC]
+    assert summaries == [
+        {"key": "onboard/e1/pose", "second": 5, "suppressed": 7, "recorded": 3},
+        {"key": "onboard/e1/pose", "second": 6, "suppressed": 1, "recorded": 3},
+    ]
+
+
 def test_the_recorded_transport_writes_every_message_in_and_out_verbatim():
     buf = io.BytesIO()
     sent, pose, garbage = _recorded_session(buf)

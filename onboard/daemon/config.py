@@ -55,6 +55,9 @@ recording.max_bytes    rotate the file at this size (67108864)
 recording.max_duration_s   rotate the file after this much recorded time (3600)
 recording.chunk_bytes  MCAP chunk size; with the one-second flush it bounds what a crash
                        loses (65536)
+recording.rejections_per_key_s  refused messages recorded verbatim per key and second;
+                       the rest are counted (``/rejections/suppressed``): a flood costs
+                       the daemon little; 0 records every one (50)
 wire.max_future_s      a message stamped this far ahead of the daemon's clock is refused (1.0)
 wire.max_age_s         a message stamped this long ago is refused (5.0)
 =====================  ======================================================================
@@ -172,6 +175,7 @@ class RecordingConfig:
     max_bytes: int = 64 * 1024 * 1024
     max_duration_s: float = 3600.0
     chunk_bytes: int = 64 * 1024
+    rejections_per_key_s: int = 50
 
 
 @dataclass(frozen=True)
@@ -256,6 +260,7 @@ _RULES: dict[str, tuple[Any, str]] = {
     "recording.max_bytes": (lambda v: v >= 1024 * 1024, "at least 1 MiB"),
     "recording.max_duration_s": (lambda v: math.isfinite(v) and v >= 1, "at least 1 second"),
     "recording.chunk_bytes": (lambda v: 1024 <= v <= 64 * 1024 * 1024, "1 KiB to 64 MiB"),
+    "recording.rejections_per_key_s": (lambda v: 0 <= v <= 1_000_000, "a count from 0 (all)"),
     "wire.max_future_s": (_positive, "a positive number of seconds"),
     "wire.max_age_s": (_positive, "a positive number of seconds"),
 }

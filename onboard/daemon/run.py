@@ -190,7 +190,8 @@ class Daemon:
         inner = self._inner if self._inner is not None else self._zenoh()
         if self.recorder is not None:
             self.foxglove = FoxgloveChannels(self.recorder, epuck=spec)
-            self.recorded = RecordedTransport(inner, self.recorder)
+            per_s = cfg.recording.rejections_per_key_s or None
+            self.recorded = RecordedTransport(inner, self.recorder, rejections_per_key_s=per_s)
             self.transport = self.recorded
             self._record_start(scene, memory, model)
         else:

@@ -12,6 +12,7 @@ topic                      what                                                 
 ``/in/<key>``              every message received on ``<key>`` and accepted     msgpack
 ``/rejected/<key>``        every message received on ``<key>`` and refused      raw bytes
 ``/rejections``            why each refused message was refused                 msgpack
+``/rejections/suppressed`` with a limit: refusals counted, not recorded verbatim    json
 ``/liveliness``            liveliness tokens seen appearing and going           msgpack
 =========================  ===================================================  ==========
 
@@ -66,6 +67,7 @@ __all__ = [
     "LIVELINESS_TOPIC",
     "RAW_ENCODING",
     "REJECTIONS_TOPIC",
+    "SUPPRESSED_TOPIC",
     "RecordedTransport",
     "in_topic",
     "out_topic",
@@ -73,6 +75,20 @@ __all__ = [
 ]
 
 REJECTIONS_TOPIC = "/rejections"
+SUPPRESSED_TOPIC = "/rejections/suppressed"
+_SUPPRESSED = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "onboard.RejectionsSuppressed",
+    "description": "refusals on one key in one second counted but not recorded verbatim",
+    "type": "object",
+    "properties": {
+        "key": {"type": "string"},
+        "second": {"type": "integer", "description": "the receiver's clock, whole seconds"},
+        "suppressed": {"type": "integer", "minimum": 1},
+        "recorded": {"type": "integer", "minimum": 0},
+    },
+    "required": ["key", "second", "suppressed", "recorded"],
+}
 LIVELINESS_TOPIC = "/liveliness"
 #: Message encoding of the channels of refused bytes.
 RAW_ENCODING = "application/octet-stream"
@@ -101,11 +117,20 @@ def _clean(text: str, limit: int) -> str:
 class RecordedTransport:
     """``inner`` with everything it sends and receives recorded to ``recorder``."""
 
-    def __init__(self, inner: Transport, recorder: Recorder) -> None:
+    def __init__(
+        self, inner: Transport, recorder: Recorder, *, rejections_per_key_s: int | None = None
+    ) -> None:
         self.inner = inner
         self.recorder = recorder
         self._lock = threading.RLock()
         self._recording_errors = 0
+        # A flood of refused messages must not cost the node what recording each one
+        # would: with a limit, the first ``rejections_per_key_s`` refusals per key and
+        # second (of the receiver's clock) are recorded verbatim; the others are counted,
+        # and each second's count is recorded on SUPPRESSED_TOPIC.
+        self.rejections_per_key_s = rejections_per_key_s
+        self._window: dict[str, tuple[int, int, int]] = {}  # key: (second, recorded, dropped)
+        self.rejections_suppressed = 0
 
     @property
     def recording_errors(self) -> int:
@@ -132,6 +157,19 @@ class RecordedTransport:
 
     def close(self) -> None:
         self.inner.close()
+        with self._lock:  # the last second's suppressed refusals, counted, not lost
+            pending, self._window = self._window, {}
+            for key, (second, recorded, dropped) in pending.items():
+                if dropped:
+                    self._guarded(self._write_suppressed, key, second, recorded, dropped)
+
+    def _write_suppressed(self, key: str, second: int, recorded: int, dropped: int) -> None:
+        self._ensure_json(SUPPRESSED_TOPIC, "onboard.RejectionsSuppressed", _SUPPRESSED)
+        self.recorder.write(
+            SUPPRESSED_TOPIC,
+            max(self.clock.now_ns(), (second + 1) * 1_000_000_000 - 1),
+            {"key": key, "second": second, "suppressed": dropped, "recorded": recorded},
+        )
 
     def __enter__(self) -> Self:
         return self.open()
@@ -268,7 +306,31 @@ class RecordedTransport:
                     self.recorder.channel(topic, name, schema, metadata=metadata)
             self.recorder.write_raw(topic, log_time_ns, data, publish_time_ns=publish_time_ns)
 
+    def _admit_rejection(self, key: str, t_ns: int) -> bool:
+        """Whether this refusal is recorded verbatim (see ``rejections_per_key_s``)."""
+        limit = self.rejections_per_key_s
+        if limit is None:
+            return True
+        second = t_ns // 1_000_000_000
+        window, recorded, dropped = self._window.get(key, (second, 0, 0))
+        if second != window:
+            if dropped:
+                self._write_suppressed(key, window, recorded, dropped)
+            window, recorded, dropped = second, 0, 0
+        admit = recorded < limit
+        self._window[key] = (window, recorded + admit, dropped + (not admit))
+        if not admit:
+            self.rejections_suppressed += 1
+        return admit
+
+    def _ensure_json(self, topic: str, name: str, schema: dict[str, Any]) -> None:
+        if not self.recorder.has_channel(topic):
+            self.recorder.channel(topic, name, schema, encoding="json")
+
     def _record_rejection(self, msg: Rejected) -> None:
+        with self._lock:
+            if not self._admit_rejection(msg.key, msg.received_ns):
+                return
         err = msg.error
         field_path = err.field if isinstance(err, ValidationError) else ""
         record = MessageRejected(
