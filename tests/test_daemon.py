@@ -676,8 +676,7 @@ def test_the_recording_holds_the_inputs_in_the_order_they_were_processed(two_box
 def test_the_recording_has_foxglove_channels_when_the_runner_writes_them(two_boxes):
     info = read_info(two_boxes.recording)
     foxglove = {c.topic: c for c in info.channels if c.topic.startswith("/foxglove/")}
-    if not foxglove:
-        pytest.skip("the daemon's runner writes no Foxglove channels (yet)")
+    assert foxglove, "the daemon records Foxglove channels"
     import jsonschema
 
     expected = {
@@ -689,7 +688,10 @@ def test_the_recording_has_foxglove_channels_when_the_runner_writes_them(two_box
     assert all(c.message_encoding == "json" for c in foxglove.values())
     counts = {t: c.message_count for t, c in foxglove.items()}
     maps = next(c for c in info.channels if c.topic == f"/in/{keys.object_map(ROBOT)}")
-    assert counts["/foxglove/scene/observed"] == maps.message_count  # one view per map
+    assert counts["/foxglove/transforms"] == maps.message_count  # where it is, on every map
+    # The fused map once a second of the run's clock.
+    span_s = (info.end_ns - info.start_ns) / 1e9
+    assert 0.5 * span_s <= counts["/foxglove/scene/observed"] <= span_s + 2
     assert counts["/foxglove/log"] == len(_decisions(two_boxes.messages))  # a line a decision
     schemas = {s.name: json.loads(s.data) for s in info.schemas}
     checked = set()

@@ -24,7 +24,7 @@ checksums: everything a replay needs), ``/decisions/<kind>`` (state changes, blo
 recalls, searches, plans, each push's imagined and observed outcome, replans,
 clearances, drives) as JSON, and for Foxglove ``/foxglove/log`` (each decision as a
 ``foxglove.Log`` line), ``/foxglove/scene/observed`` (``foxglove.SceneUpdate`` of the
-fused map and the robot, on every map) and ``/foxglove/transforms``
+fused map and the robot, once a second) and ``/foxglove/transforms``
 (``foxglove.FrameTransform`` world → robot).
 """
 
@@ -68,6 +68,7 @@ TICK_TOPIC = "/daemon/tick"
 DECISION_PREFIX = "/decisions/"
 MAX_QUEUE = 4096
 _FLUSH_PERIOD_S = 1.0
+_SCENE_PERIOD_NS = 1_000_000_000
 
 _JSON_OBJECT = {"type": "object"}
 _CONFIG_SCHEMA = {
@@ -167,6 +168,7 @@ class Daemon:
         self._handles: list[Any] = []
         self.foxglove: FoxgloveChannels | None = None
         self.current: Received | None = None  # the message being processed
+        self._last_scene_ns: int | None = None
         self._memory_path: Path | None = None
 
     # -- start ---------------------------------------------------------------------------
@@ -407,12 +409,15 @@ class Daemon:
             self.current = None
         self.processed += 1
         if self.foxglove is not None and isinstance(msg.body, ObjectMap):
-            # What the robot believes, for Foxglove: the fused map and where it is.
+            # What the robot believes, for Foxglove: where it is on every map, the fused
+            # map once a second (a scene update costs a quarter of a millisecond).
             t = logic.now_ns or msg.received_ns
             robot = [(self.config.robot.id, logic.hw.pose())]
             try:
-                self.foxglove.scene(t, logic.fused_objects(), robot, namespace="observed")
                 self.foxglove.transforms(t, robot)
+                if self._last_scene_ns is None or t - self._last_scene_ns >= _SCENE_PERIOD_NS:
+                    self._last_scene_ns = t
+                    self.foxglove.scene(t, logic.fused_objects(), robot, namespace="observed")
             except OnboardError:
                 _log.exception("could not record the scene")
         if logic.state is not before:
