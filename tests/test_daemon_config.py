@@ -91,6 +91,7 @@ rejections_per_key_s = 7
 [wire]
 max_future_s = 0.25
 max_age_s = 2.0
+max_rate_per_key_s = 50.0
 """
 
 
@@ -224,7 +225,7 @@ def test_an_unknown_key_is_refused_naming_the_file_and_the_key(tmp_path, text, w
 
 def test_the_hint_of_an_unknown_key_lists_the_keys_of_its_table(tmp_path):
     message = _refused(tmp_path / "c.toml", "[wire]\nmax_futur_s = 1\n")
-    assert message.endswith("wire keys: max_age_s, max_future_s"), message
+    assert message.endswith("wire keys: max_age_s, max_future_s, max_rate_per_key_s"), message
     message = _refused(tmp_path / "c.toml", "[zenoh.tls]\nca = ''\n")
     assert "zenoh.tls keys: connect_certificate, connect_private_key, enable_mtls" in message
 

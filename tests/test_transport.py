@@ -298,6 +298,25 @@ def _recorded_session(buf: io.BytesIO) -> tuple[bytes, bytes, bytes]:
     return sent, pose, garbage
 
 
+def test_a_key_flooded_beyond_its_rate_is_refused_undecoded_and_the_others_flow():
+    bus = MemoryBus()
+    node = MemoryTransport(bus, "daemon", clock=ManualClock()).open()
+    got, refused = [], []
+    for key in (keys.pose("e1"), keys.hw_state("e1")):
+        node.subscribe(key, got.append, on_reject=refused.append, max_rate_per_s=20)
+    sim = _node(bus, "sim", 0)
+    for _ in range(100):  # far faster than 20 a second
+        sim.publish(keys.pose("e1"), POSE)
+    sim.publish(keys.hw_state("e1"), b"\x92\x01\x02")  # another key: its own budget
+    assert sum(m.key == keys.pose("e1") for m in got) <= 21  # a burst of one second's worth
+    limited = [r for r in refused if type(r.error).__name__ == "RateLimitError"]
+    assert len(limited) >= 79 and all(r.key == keys.pose("e1") for r in limited)
+    # The other key's message was decoded (and refused for what it is, not for a rate).
+    other = [type(r.error).__name__ for r in refused if r.key == keys.hw_state("e1")]
+    assert len(other) == 1 and other != ["RateLimitError"]
+    assert node.stats().rejected_by_error["RateLimitError"] == len(limited)
+
+
 def test_a_flood_of_refused_messages_is_recorded_up_to_the_limit_and_counted_beyond():
     from onboard.transport.recorded import SUPPRESSED_TOPIC
 

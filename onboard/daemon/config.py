@@ -60,6 +60,10 @@ recording.rejections_per_key_s  refused messages recorded verbatim per key and s
                        the daemon little; 0 records every one (50)
 wire.max_future_s      a message stamped this far ahead of the daemon's clock is refused (1.0)
 wire.max_age_s         a message stamped this long ago is refused (5.0)
+wire.max_rate_per_key_s  messages a key may bring per second of wall time: the world sends
+                       20 a second of its time, so 1000 leaves room for an emulation 50
+                       times faster than real time; beyond, messages are refused
+                       undecoded, so that a flood costs a counter; 0 = no limit (1000.0)
 =====================  ======================================================================
 """
 
@@ -182,6 +186,7 @@ class RecordingConfig:
 class WireConfig:
     max_future_s: float = 1.0
     max_age_s: float = 5.0
+    max_rate_per_key_s: float = 1000.0
 
 
 @dataclass(frozen=True)
@@ -263,6 +268,10 @@ _RULES: dict[str, tuple[Any, str]] = {
     "recording.rejections_per_key_s": (lambda v: 0 <= v <= 1_000_000, "a count from 0 (all)"),
     "wire.max_future_s": (_positive, "a positive number of seconds"),
     "wire.max_age_s": (_positive, "a positive number of seconds"),
+    "wire.max_rate_per_key_s": (
+        lambda v: math.isfinite(v) and v >= 0,
+        "a rate in messages per second, 0 for no limit",
+    ),
 }
 
 

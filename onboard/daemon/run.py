@@ -222,10 +222,11 @@ class Daemon:
 
     def _subscribe(self, key: str) -> None:
         t = self.transport
+        rate = self.config.wire.max_rate_per_key_s or None
         if isinstance(t, RecordedTransport):
-            h = t.subscribe(key, self._enqueue, record_accepted=False)
+            h = t.subscribe(key, self._enqueue, record_accepted=False, max_rate_per_s=rate)
         else:
-            h = t.subscribe(key, self._enqueue)
+            h = t.subscribe(key, self._enqueue, max_rate_per_s=rate)
         self._handles.append(h)
 
     def _zenoh(self) -> Transport:

@@ -20,6 +20,7 @@ __all__ = [
     "OtherRobotError",
     "OverloadError",
     "OversizeError",
+    "RateLimitError",
     "RefusedError",
     "StaleMessageError",
     "UnexpectedTypeError",
@@ -139,3 +140,7 @@ class UnknownObjectError(RefusedError):
 
 class OverloadError(RefusedError):
     """Dropped unprocessed: the receiver's input queue was full."""
+
+
+class RateLimitError(RefusedError):
+    """Refused undecoded: its key brought more messages than the receiver takes."""

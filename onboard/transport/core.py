@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from abc import ABC, abstractmethod
 from collections import Counter
 from collections.abc import Callable
@@ -20,7 +21,7 @@ from typing import Any, Self
 from onboard.clock import Clock
 from onboard.messages import keys
 from onboard.messages.envelope import Envelope, Stamper, decode, encode
-from onboard.messages.errors import MessageError
+from onboard.messages.errors import MessageError, RateLimitError
 from onboard.transport.base import (
     LivelinessCallback,
     LivelinessEvent,
@@ -69,6 +70,27 @@ class _Handle:
 
     def __repr__(self) -> str:
         return f"<{self.what}{' closed' if self.closed else ''}>"
+
+
+class _RateLimit:
+    """A token bucket per key on the monotonic clock: ``rate`` messages a second, a
+    burst of one second's worth. Thread-safe."""
+
+    def __init__(self, rate_per_s: float) -> None:
+        if not (rate_per_s > 0 and rate_per_s < float("inf")):
+            raise ValueError(f"max_rate_per_s must be a positive rate, got {rate_per_s!r}")
+        self.rate = float(rate_per_s)
+        self._buckets: dict[str, tuple[float, int]] = {}  # key: (tokens, at ns)
+        self._lock = threading.Lock()
+
+    def __call__(self, key: str) -> bool:
+        now = time.monotonic_ns()
+        with self._lock:
+            tokens, at = self._buckets.get(key, (self.rate, now))
+            tokens = min(self.rate, tokens + (now - at) * 1e-9 * self.rate)
+            ok = tokens >= 1.0
+            self._buckets[key] = (tokens - 1.0 if ok else tokens, now)
+            return ok
 
 
 class TransportCore(ABC):
@@ -198,12 +220,21 @@ class TransportCore(ABC):
         callback: MessageCallback,
         *,
         on_reject: RejectCallback | None = None,
+        max_rate_per_s: float | None = None,
     ) -> _Handle:
         self._require_open("subscribe")
         keys.check_key_expr(key_expr)
+        admit = _RateLimit(max_rate_per_s) if max_rate_per_s is not None else None
 
         def deliver(key: str, data: bytes) -> None:
             now = self._clock.now_ns()
+            if admit is not None and not admit(key):
+                exc = RateLimitError(key, f"more than {max_rate_per_s:g} messages/s")
+                with self._lock:
+                    self._rejected["RateLimitError"] += 1
+                if on_reject is not None:
+                    self._call(on_reject, Rejected(key, data, now, exc))
+                return
             try:
                 envelope = decode(data, expect=keys.message_type_of(key))
             except MessageError as exc:

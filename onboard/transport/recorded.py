@@ -212,6 +212,7 @@ class RecordedTransport:
         *,
         on_reject: RejectCallback | None = None,
         record_accepted: bool = True,
+        max_rate_per_s: float | None = None,
     ) -> Handle:
         """As :meth:`Transport.subscribe`, recording what arrives. With
         ``record_accepted=False`` accepted messages are left for the caller to record
@@ -228,7 +229,9 @@ class RecordedTransport:
             if on_reject is not None:
                 on_reject(msg)
 
-        return self.inner.subscribe(key_expr, accepted, on_reject=rejected)
+        return self.inner.subscribe(
+            key_expr, accepted, on_reject=rejected, max_rate_per_s=max_rate_per_s
+        )
 
     def record_accepted(self, msg: Received) -> None:
         """Record an accepted message on ``/in/<key>`` (see :meth:`subscribe`)."""
