@@ -1005,3 +1005,62 @@ def test_onboard_run_is_ready_then_stops_cleanly_on_sigterm(tmp_path, fake_syste
     assert decode(out[-1].data).body.state is DaemonState.STOPPING
     assert commands[-1].stamp_ns == max(c.stamp_ns for c in commands)
     assert sim.returncode == 0, "".join(sim_err.lines)
+
+
+class _SinceStart:
+    """The machine's monotonic clock from zero: the clock of a real robot whose world
+    (here the emulation, paced at real time) stamps on the same time base."""
+
+    def __init__(self) -> None:
+        self._t0 = time.monotonic_ns()
+
+    def now_ns(self) -> int:
+        return time.monotonic_ns() - self._t0
+
+    def now_s(self) -> float:
+        return self.now_ns() / 1e9
+
+
+@pytest.mark.slow
+def test_on_the_system_clock_the_daemon_ticks_itself_clears_and_replays_identically(tmp_path):
+    from onboard.clock import SimClock
+    from onboard.daemon.replay import replay
+    from onboard.daemon.run import Daemon
+    from onboard.transport.memory import MemoryBus, MemoryTransport
+    from sim_hw.serve import Server, ServeConfig
+
+    bus = MemoryBus()
+    world = MemoryTransport(bus, "sim-hw", clock=SimClock()).open()
+    server = Server(world, load_scene("one-box"), ServeConfig(speed=1.0, duration_s=60))
+    config = load_config(
+        None, ['world.scenario="one-box"', f'state.dir="{tmp_path}"', 'clock.source="system"']
+    )
+    daemon = Daemon(
+        config,
+        transport=MemoryTransport(bus, ROBOT, clock=_SinceStart()),
+        notifier=Notifier(None),
+        verbose=False,
+    )
+    runner = threading.Thread(target=daemon.run, daemon=True)
+    runner.start()
+    deadline = time.monotonic() + 30
+    while daemon.logic is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    stepper = threading.Thread(target=server.run, daemon=True)
+    stepper.start()
+    try:
+        while time.monotonic() < deadline:
+            logic = daemon.logic
+            if logic.state is DaemonState.FAILED or logic.at_goal():
+                break
+            time.sleep(0.05)
+        assert daemon.logic.state is DaemonState.CLEARED and daemon.logic.at_goal()
+    finally:
+        daemon.request_stop()
+        runner.join(10)
+        server.request_stop()
+        stepper.join(10)
+    ticks = [m for m in read_messages(daemon.recording_paths[0]) if m.topic == "/daemon/tick"]
+    assert len(ticks) > 100  # one a control period, recorded as the logic saw it
+    report = replay(daemon.recording_paths)
+    assert report.identical, report.first_difference
