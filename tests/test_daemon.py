@@ -1027,7 +1027,7 @@ def test_on_the_system_clock_the_daemon_ticks_itself_clears_and_replays_identica
     from onboard.daemon.replay import replay
     from onboard.daemon.run import Daemon
     from onboard.transport.memory import MemoryBus, MemoryTransport
-    from sim_hw.serve import Server, ServeConfig
+    from sim_hw.serve import ServeConfig, Server
 
     bus = MemoryBus()
     world = MemoryTransport(bus, "sim-hw", clock=SimClock()).open()
