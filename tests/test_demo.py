@@ -1,0 +1,43 @@
+"""``onboard demo``, the quick start's main job, as a user runs it: real processes
+(``sim-hw serve`` and ``onboard run``) on loopback zenoh, until the way is clear."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import pytest
+
+from onboard.daemon.replay import replay
+from onboard.recording.reader import read_info, read_messages
+
+
+@pytest.mark.slow
+def test_the_demo_clears_its_way_and_leaves_a_recording_that_replays(run_process, tmp_path):
+    out = tmp_path / "demo"
+    r = run_process(
+        [sys.executable, "-m", "onboard", "demo", "--robots", "1", "--out", str(out), "--json"],
+        timeout_s=240,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = json.loads(r.stdout)
+    assert doc["cleared"] and doc["failed"] == []
+    robot = doc["per_robot"]["epuck-01"]
+    assert robot["cleared"] and robot["at_goal"] and robot["pushes"] >= 1
+    assert robot["pushes_planned"] >= robot["pushes"] - robot["replans"]
+    # Progress on stderr: the state changes, the plan and each push, as they happen.
+    for words in ("-> blocked", "plan 1:", "push 1 of plan 1 done", "-> cleared"):
+        assert words in r.stderr, words
+    files = doc["files"]["epuck-01"]
+    recordings = [f for f in files if f.endswith(".mcap")]
+    assert recordings and any(f.endswith(".png") for f in files)
+    info = read_info(recordings[0])
+    assert info.complete  # stopped with SIGTERM: the recording was finished
+    topics = {c.topic for c in info.channels}
+    assert {"/daemon/config", "/decisions/plan", "/foxglove/scene/observed"} <= topics
+    report = replay(recordings)
+    assert report.identical, report.first_difference
+    # The world stopped after the daemon: the last wheel command it sent was a stop.
+    cmds = [m for m in read_messages(recordings[0]) if m.topic.endswith("/hw/cmd")]
+    last = cmds[-1].payload["body"]
+    assert (last["left_steps_s"], last["right_steps_s"]) == (0, 0)
