@@ -60,10 +60,9 @@ recording.rejections_per_key_s  refused messages recorded verbatim per key and s
                        the daemon little; 0 records every one (50)
 wire.max_future_s      a message stamped this far ahead of the daemon's clock is refused (1.0)
 wire.max_age_s         a message stamped this long ago is refused (5.0)
-wire.max_rate_per_key_s  messages a key may bring per second of wall time: the world sends
-                       20 a second of its time, so 1000 leaves room for an emulation 50
-                       times faster than real time; beyond, messages are refused
-                       undecoded, so that a flood costs a counter; 0 = no limit (1000.0)
+wire.max_rate_per_key_s  messages a key may bring per second of the daemon's clock (the
+                       world sends 20); beyond, they are refused undecoded, so that a
+                       flood costs a counter; 0 = no limit (100.0)
 =====================  ======================================================================
 """
 
@@ -186,7 +185,7 @@ class RecordingConfig:
 class WireConfig:
     max_future_s: float = 1.0
     max_age_s: float = 5.0
-    max_rate_per_key_s: float = 1000.0
+    max_rate_per_key_s: float = 100.0
 
 
 @dataclass(frozen=True)

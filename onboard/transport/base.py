@@ -144,7 +144,7 @@ class Transport(Protocol):
     ) -> Handle:
         """Deliver every message published on a key matching ``key_expr``. With
         ``max_rate_per_s``, each key takes at most that many messages per second of
-        wall time (a burst of one second's worth); the rest are refused undecoded
+        the transport's clock (a burst of one second's worth); the rest are refused undecoded
         (:class:`~onboard.messages.errors.RateLimitError`), so that a flood costs the
         receiver a counter, not a decoding."""
         ...

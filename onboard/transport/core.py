@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
 from abc import ABC, abstractmethod
 from collections import Counter
 from collections.abc import Callable
@@ -73,8 +72,10 @@ class _Handle:
 
 
 class _RateLimit:
-    """A token bucket per key on the monotonic clock: ``rate`` messages a second, a
-    burst of one second's worth. Thread-safe."""
+    """A token bucket per key on the transport's clock: ``rate`` messages a second, a
+    burst of one second's worth. Thread-safe. On the node's own clock, not the wall's:
+    an emulated world running faster than real time sends its messages faster, and the
+    node's clock (following the world's) moves as much faster."""
 
     def __init__(self, rate_per_s: float) -> None:
         if not (rate_per_s > 0 and rate_per_s < float("inf")):
@@ -83,11 +84,10 @@ class _RateLimit:
         self._buckets: dict[str, tuple[float, int]] = {}  # key: (tokens, at ns)
         self._lock = threading.Lock()
 
-    def __call__(self, key: str) -> bool:
-        now = time.monotonic_ns()
+    def __call__(self, key: str, now: int) -> bool:
         with self._lock:
             tokens, at = self._buckets.get(key, (self.rate, now))
-            tokens = min(self.rate, tokens + (now - at) * 1e-9 * self.rate)
+            tokens = min(self.rate, tokens + max(0, now - at) * 1e-9 * self.rate)
             ok = tokens >= 1.0
             self._buckets[key] = (tokens - 1.0 if ok else tokens, now)
             return ok
@@ -228,7 +228,7 @@ class TransportCore(ABC):
 
         def deliver(key: str, data: bytes) -> None:
             now = self._clock.now_ns()
-            if admit is not None and not admit(key):
+            if admit is not None and not admit(key, now):
                 exc = RateLimitError(key, f"more than {max_rate_per_s:g} messages/s")
                 with self._lock:
                     self._rejected["RateLimitError"] += 1
