@@ -69,11 +69,23 @@ def test_a_tiny_run_documents_every_measure_with_numbers(capfd, tmp_path):
     _numbers_in(rec, ["median_recorded_msgs_per_s", "median_plain_msgs_per_s", "overhead"])
     assert rec["runs"][0]["recorded"]["accepted"] == 500
     _numbers_in(rec["daemon"], ["median_work_cpu_ms_per_sim_s_recorded", "overhead"])
-    flood = doc["flood"]
-    _numbers_in(flood, ["median_pushes_per_s_quiet", "median_pushes_per_s_flooded", "ratio"])
-    _numbers_in(flood, ["median_flood_per_s"])
-    flooded = flood["flooded"][0]
-    assert flooded["refused_by_transport"] > 0 and flooded["refused_by_daemon"] > 0
+    assert doc["flood"]["judged"] == "cross_process"
+    for variant in ("cross_process", "in_process"):
+        flood = doc["flood"][variant]
+        _numbers_in(flood, ["median_pushes_per_s_quiet", "median_pushes_per_s_flooded", "ratio"])
+        _numbers_in(flood, ["median_flood_per_s", "median_accepted", "median_refused_by_transport"])
+        assert flood["median_flood_per_s"] > 0, flood
+        flooded, alone = flood["flooded"][0], flood["flood_alone"]
+        assert flooded["refused_by_transport"] > 0 and alone["refused_by_daemon"] > 0, flood
+        assert alone["refused_by_error"] and flooded["refused_by_error"], flood
+        assert sum(flooded["refused_by_error"].values()) == flooded["refused_by_transport"]
+        assert flood["refused_by_error"] == flooded["refused_by_error"]  # the only run
+    cross = doc["flood"]["cross_process"]
+    assert cross["variant"] == "cross-process" and cross["daemon_failed"] == []
+    assert cross["flooded"][0]["flood_sent"] > 0 and "not_arrived" in cross["flooded"][0]
+    judged = next(t for t in doc["targets"] if "under a flood" in t["target"])
+    assert judged["value"] == cross["fewer"] and "another process" in judged["target"]
+    assert judged["in_process_value"] == doc["flood"]["in_process"]["fewer"]
     _numbers_in(doc["first_plan"], ["median_map_to_plan_s", "median_search_wall_s"])
     cases = doc["closed_loop"]["cases"]
     assert sorted(c["mode"] for c in cases) == ["closed", "open"]

@@ -15,11 +15,17 @@ over --runs repetitions (the closed-loop matrix over --seeds seeds instead):
    loop's CPU time outside searches, per second of sim time) in closed-loop runs with
    recording.enabled true and false.
 4. **Planning under a flood**: imagined pushes per second of a planning search (TTS,
-   --iterations iterations, the probe scenario) in the main thread, while a second
-   thread floods a daemon running in this process with --flood-rate messages per
-   second (garbage, wrong types, stamps too far ahead or behind, unknown objects: each
-   refused and recorded), against the same search with no flood (target: at most
-   20 % fewer). The flood rate achieved is reported as measured.
+   --iterations iterations, the probe scenario) in the main thread, while a daemon
+   running in this process (recording, on sim time) is flooded with --flood-rate
+   messages per second (garbage, wrong types, stamps too far ahead or behind, unknown
+   objects: each refused and recorded), against the same search with no flood. Judged
+   (target: at most 20 % fewer): the flood comes from another process, as it would
+   over the network, a zenoh peer connected over tcp/127.0.0.1 to the daemon's own
+   zenoh peer, so that only the receiving side's cost (decoding, validating, rate
+   limiting, recording) falls on this process. Reported beside it, not judged: the
+   flood from a thread of this process through the in-memory bus, whose own cost of
+   publishing is charged to the search too. The flood rate achieved and the messages
+   the daemon's transport accepted and refused (by error) are reported as measured.
 5. **Map to first plan**: wall time from the arrival of the map that shows the
    blockage to the daemon's first plan decision, in the closed-loop runs (target ≤
    --budget-s + 100 ms); beside it, how long the planning session's call took and how
@@ -55,7 +61,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager, suppress
+from contextlib import ExitStack, contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
@@ -592,6 +598,18 @@ def _flood_messages(scenario: str, now_ns: int, seed: int) -> list[tuple[str, by
     return out
 
 
+def _messages_digest(messages: list[tuple[str, bytes, str]]) -> str:
+    """A digest of the flood's keys and bytes: the child's flood is the parent's."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for key, data, _ in messages:
+        h.update(key.encode())
+        h.update(len(data).to_bytes(4, "big"))
+        h.update(data)
+    return h.hexdigest()
+
+
 def _drained(daemon: Any, timeout_s: float = 10.0) -> None:
     """Wait until the daemon's loop has taken (or dropped) every message it accepted."""
     deadline = time.monotonic() + timeout_s
@@ -639,23 +657,149 @@ class _Flood:
         return self.sent / self.elapsed_s if self.elapsed_s > 0 else 0.0
 
 
-def _flood_section(
-    scenario: str, iterations: int, rate: int, runs: int, tmp: Path, tick: Callable[[], None]
-) -> dict[str, Any]:
-    """Measure 4: the same search with and without a flood of the daemon, alternating."""
+# The flood's own process: ``python -c`` of this, with the port, the scenario, the
+# daemon's sim time and the rate as arguments (see :func:`_flood_sender`).
+_FLOOD_CHILD = (
+    "import sys\n"
+    "from onboard.bench.daemon import _flood_sender\n"
+    "raise SystemExit(_flood_sender(sys.argv[1:]))\n"
+)
+_FLOOD_LINK_S = 20.0  # the child's zenoh peer to see the daemon's liveliness token
+_FLOOD_REPLY_S = 15.0  # the child's answer to one command
+_FLOOD_MAX_S = 600.0  # a flood nobody stops ends by itself
+
+
+def _flood_sender(argv: list[str]) -> int:
+    """The flood's process: a zenoh peer connecting to ``tcp/127.0.0.1:PORT`` that waits
+    for the daemon's liveliness token, then obeys one command a line on stdin (``SEQ
+    tick``: publish the sim clock at NOW_NS; ``SEQ flood``: start the flood at RATE per
+    second; ``SEQ stop``: stop it), answering each with a JSON line holding ``seq`` on
+    stdout (``stop``: how many it sent in how long). Ends at the end of stdin."""
     from onboard.clock import SimClock
+    from onboard.messages import keys
+    from onboard.messages.types import SimClockTick
+    from onboard.transport.zenoh import ZenohConfig, ZenohTransport
+
+    port, scenario, now_ns, rate = int(argv[0]), argv[1], int(argv[2]), int(argv[3])
+    messages = _flood_messages(scenario, now_ns, seed=0)
+
+    def say(doc: dict[str, Any]) -> None:
+        sys.stdout.write(json.dumps(doc) + "\n")
+        sys.stdout.flush()
+
+    transport = ZenohTransport(ZenohConfig.loopback(None, (port,)), "flood", clock=SimClock())
+    with transport:
+        deadline = time.monotonic() + _FLOOD_LINK_S
+        while not transport.alive(keys.alive(ROBOT_ID), timeout_s=0.5):
+            if time.monotonic() > deadline:
+                say({"seq": 0, "error": f"no daemon token within {_FLOOD_LINK_S:g} s"})
+                return 1
+        say({"seq": 0, "linked": True, "messages_sha256": _messages_digest(messages)})
+        flood: _Flood | None = None
+        timer: threading.Timer | None = None
+        try:
+            for line in sys.stdin:
+                seq, _, command = line.strip().partition(" ")
+                if command == "tick":
+                    transport.publish(keys.SIM_CLOCK, SimClockTick(now_ns))
+                    say({"seq": int(seq), "ticked": now_ns})
+                elif command == "flood" and flood is None:
+                    flood = _Flood(transport, messages, rate).__enter__()
+                    timer = threading.Timer(_FLOOD_MAX_S, flood._stop.set)
+                    timer.daemon = True
+                    timer.start()
+                    say({"seq": int(seq), "flooding": rate})
+                elif command == "stop" and flood is not None:
+                    flood.__exit__()
+                    if timer is not None:
+                        timer.cancel()
+                    say(
+                        {
+                            "seq": int(seq),
+                            "sent": flood.sent,
+                            "elapsed_s": round(flood.elapsed_s, 4),
+                            "per_s": round(flood.achieved_per_s, 1),
+                        }
+                    )
+                    flood = None
+                else:
+                    say({"seq": int(seq or 0), "error": f"unknown command {line.strip()!r}"})
+        finally:
+            if flood is not None:
+                flood.__exit__()
+    return 0
+
+
+class _FloodProcess:
+    """The flood's process (:func:`_flood_sender`) seen from the benchmark: commands sent
+    on its stdin, answers awaited with a deadline; killed when the block ends."""
+
+    def __init__(self, port: int, scenario: str, now_ns: int, rate: int) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", _FLOOD_CHILD, str(port), scenario, str(now_ns), str(rate)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        self.out = _Lines(self.proc.stdout)
+        self.err = _Lines(self.proc.stderr)
+        self._seq = 0
+
+    def answer(self, seq: int, timeout_s: float) -> dict[str, Any]:
+        """The child's answer to command ``seq``; a ConfigError (with its stderr) if none."""
+
+        def is_answer(line: str) -> bool:
+            try:
+                doc = json.loads(line)
+            except json.JSONDecodeError:
+                return False
+            return isinstance(doc, dict) and doc.get("seq") == seq
+
+        line = self.out.wait_for(is_answer, timeout_s)
+        doc = None if line is None else json.loads(line)
+        if doc is None or "error" in doc:
+            raise ConfigError(
+                f"the flood's process failed ({doc['error'] if doc else 'no answer'}; "
+                f"exit {self.proc.poll()}): {self.err.tail()}",
+                subject="--flood-rate",
+                hint="is zenoh installed? `onboard bench daemon` floods over tcp/127.0.0.1",
+            )
+        return doc
+
+    def command(self, name: str, timeout_s: float = _FLOOD_REPLY_S) -> dict[str, Any]:
+        self._seq += 1
+        assert self.proc.stdin is not None
+        try:
+            self.proc.stdin.write(f"{self._seq} {name}\n")
+            self.proc.stdin.flush()
+        except OSError:
+            pass  # the child is gone: answer() says so with its stderr
+        return self.answer(self._seq, timeout_s)
+
+    def __enter__(self) -> _FloodProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        with suppress(OSError):
+            if self.proc.stdin is not None:
+                self.proc.stdin.close()  # the end of its commands: it stops and exits
+        try:
+            self.proc.wait(_STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def _flood_daemon(
+    scenario: str, state: Path, transport: Any
+) -> tuple[Any, threading.Thread, list[BaseException]]:
+    """A Daemon on ``transport`` recording into ``state``, running in a thread, READY;
+    the thread, and what it raised (filled in when it does)."""
     from onboard.daemon.config import load_config
     from onboard.daemon.run import Daemon
     from onboard.daemon.systemd import Notifier
-    from onboard.messages import keys
-    from onboard.messages.types import SimClockTick
-    from onboard.obstruction.plan import load_scene
-    from onboard.obstruction.session import PlanningSession, PlanRequest
-    from onboard.paths import models_dir
-    from onboard.recall.model import load_model
-    from onboard.transport.memory import MemoryBus, MemoryTransport
 
-    state = tmp / "flood-state"
     config = load_config(
         None,
         [
@@ -663,16 +807,10 @@ def _flood_section(
             f"world.scenario={_toml(scenario)}",
             f"state.dir={_toml(str(state))}",
             f"recording.dir={_toml(str(state / 'recordings'))}",
+            'clock.source="sim"',
         ],
     )
-    bus = MemoryBus()
-    sender = MemoryTransport(bus, "sim-hw", clock=SimClock()).open()
-    daemon = Daemon(
-        config,
-        transport=MemoryTransport(bus, ROBOT_ID, clock=SimClock()),
-        notifier=Notifier(None),
-        verbose=False,
-    )
+    daemon = Daemon(config, transport=transport, notifier=Notifier(None), verbose=False)
     failure: list[BaseException] = []
 
     def run_daemon() -> None:
@@ -694,41 +832,155 @@ def _flood_section(
             subject=scenario,
             hint="try `onboard run --check --set world.scenario=...`",
         )
-    now_ns = 100 * 10**9
-    sender.publish(keys.SIM_CLOCK, SimClockTick(now_ns))  # the daemon's clock: 100 s
-    messages = _flood_messages(scenario, now_ns, seed=0)
-    session = PlanningSession(load_model(models_dir()))
-    scene = load_scene(scenario)
-    request = PlanRequest(scene=scene, algo="tts", budget_s=None, iterations=iterations, seed=0)
-    session.plan(PlanRequest(scene=scene, algo="tts", budget_s=None, iterations=1, seed=0))
-    quiet: list[dict[str, Any]] = []
-    flooded: list[dict[str, Any]] = []
+    return daemon, thread, failure
 
-    def counters() -> dict[str, int]:
+
+def _counters(daemon: Any) -> dict[str, Any]:
+    st = daemon.transport.stats()
+    return {
+        "accepted": st.received,
+        "refused_by_transport": st.rejected,
+        "refused_by_daemon": daemon.refused,
+        "dropped": daemon.dropped,
+        "processed": daemon.processed,
+        "refused_by_error": dict(st.rejected_by_error),
+    }
+
+
+def _counted(before: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:
+    """What happened between two :func:`_counters`."""
+    out = {k: after[k] - before[k] for k in after if k != "refused_by_error"}
+    b, a = before["refused_by_error"], after["refused_by_error"]
+    out["refused_by_error"] = {k: a[k] - b.get(k, 0) for k in sorted(a) if a[k] != b.get(k, 0)}
+    return out
+
+
+def _arrived(daemon: Any, before: dict[str, Any], sent: int, timeout_s: float = 10.0) -> None:
+    """Wait until the daemon's transport accepted or refused ``sent`` messages since
+    ``before`` (what is still on the wire), bounded: zenoh may drop some on the way."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
         st = daemon.transport.stats()
-        return {
-            "accepted": st.received,
-            "refused_by_transport": st.rejected,
-            "refused_by_daemon": daemon.refused,
-            "dropped": daemon.dropped,
-            "processed": daemon.processed,
-        }
+        seen = st.received + st.rejected - before["accepted"] - before["refused_by_transport"]
+        if seen >= sent:
+            return
+        time.sleep(0.005)
 
-    def flood_doc(flood: _Flood, before: dict[str, int]) -> dict[str, Any]:
-        _drained(daemon)
-        after = counters()
-        return {
-            "flood_sent": flood.sent,
-            "flood_s": round(flood.elapsed_s, 4),
-            "flood_per_s": round(flood.achieved_per_s, 1),
-            **{k: after[k] - before[k] for k in after},
-        }
 
-    try:
-        before = counters()
-        with _Flood(sender, messages, rate) as flood:
+def _flood_variant(
+    scenario: str,
+    iterations: int,
+    rate: int,
+    runs: int,
+    tmp: Path,
+    tick: Callable[[], None],
+    *,
+    cross_process: bool,
+) -> dict[str, Any]:
+    """One variant of measure 4: the same search with and without a flood of the daemon,
+    alternating. In process: the flood is a thread of this process publishing through
+    the in-memory bus (its own cost is charged to the search). Cross process: a child
+    process publishes over zenoh to the daemon's zenoh peer on tcp/127.0.0.1."""
+    from onboard.clock import SimClock
+    from onboard.messages import keys
+    from onboard.messages.types import SimClockTick
+    from onboard.obstruction.plan import load_scene
+    from onboard.obstruction.session import PlanningSession, PlanRequest
+    from onboard.paths import models_dir
+    from onboard.recall.model import load_model
+
+    now_ns = 100 * 10**9  # the daemon's clock: 100 s
+    messages = _flood_messages(scenario, now_ns, seed=0)
+    name = "cross-process" if cross_process else "in-process"
+    with ExitStack() as stack:
+        if cross_process:
+            from onboard.transport.zenoh import ZenohConfig, ZenohTransport
+
+            port = _free_port()
+            inner = ZenohTransport(ZenohConfig.loopback(port), ROBOT_ID, clock=SimClock())
+        else:
+            from onboard.transport.memory import MemoryBus, MemoryTransport
+
+            bus = MemoryBus()
+            sender = MemoryTransport(bus, "sim-hw", clock=SimClock()).open()
+            stack.callback(sender.close)
+            inner = MemoryTransport(bus, ROBOT_ID, clock=SimClock())
+        daemon, thread, failure = _flood_daemon(scenario, tmp / f"flood-state-{name}", inner)
+
+        def stop_daemon() -> None:
+            daemon.request_stop()
+            thread.join(_STOP_TIMEOUT_S)
+
+        stack.callback(stop_daemon)
+        if cross_process:
+            child = stack.enter_context(_FloodProcess(port, scenario, now_ns, rate))
+            linked = child.answer(0, _FLOOD_LINK_S + _FLOOD_REPLY_S)
+            if linked.get("messages_sha256") != _messages_digest(messages):
+                raise ConfigError(
+                    "the flood's process built another flood than this one",
+                    subject="--flood-rate",
+                    hint="the same onboard must be installed for sys.executable",
+                )
+            # the link is up when the daemon has taken the clock tick the child sent
+            deadline = time.monotonic() + _FLOOD_LINK_S
+            while daemon.processed < 1:
+                if time.monotonic() > deadline:
+                    raise ConfigError(
+                        f"the daemon got nothing from the flood's process in {_FLOOD_LINK_S:g} s",
+                        subject="--flood-rate",
+                        hint="is tcp/127.0.0.1 reachable?",
+                    )
+                child.command("tick")
+                wait_until = time.monotonic() + 0.5
+                while daemon.processed < 1 and time.monotonic() < wait_until:
+                    time.sleep(0.005)
+
+            @contextmanager
+            def flooding() -> Iterator[dict[str, Any]]:
+                out: dict[str, Any] = {}
+                child.command("flood")
+                try:
+                    yield out
+                finally:
+                    done = child.command("stop")
+                    out.update(sent=done["sent"], elapsed_s=done["elapsed_s"], per_s=done["per_s"])
+        else:
+            sender.publish(keys.SIM_CLOCK, SimClockTick(now_ns))
+
+            @contextmanager
+            def flooding() -> Iterator[dict[str, Any]]:
+                out: dict[str, Any] = {}
+                with _Flood(sender, messages, rate) as flood:
+                    yield out
+                out.update(
+                    sent=flood.sent,
+                    elapsed_s=round(flood.elapsed_s, 4),
+                    per_s=round(flood.achieved_per_s, 1),
+                )
+
+        session = PlanningSession(load_model(models_dir()))
+        scene = load_scene(scenario)
+        request = PlanRequest(scene=scene, algo="tts", budget_s=None, iterations=iterations, seed=0)
+        session.plan(PlanRequest(scene=scene, algo="tts", budget_s=None, iterations=1, seed=0))
+        quiet: list[dict[str, Any]] = []
+        flooded: list[dict[str, Any]] = []
+
+        def flood_doc(sent: dict[str, Any], before: dict[str, Any]) -> dict[str, Any]:
+            _arrived(daemon, before, sent["sent"])
+            _drained(daemon)
+            counted = _counted(before, _counters(daemon))
+            return {
+                "flood_sent": sent["sent"],
+                "flood_s": sent["elapsed_s"],
+                "flood_per_s": sent["per_s"],
+                **counted,
+                "not_arrived": sent["sent"] - counted["accepted"] - counted["refused_by_transport"],
+            }
+
+        before = _counters(daemon)
+        with flooding() as sent:
             threading.Event().wait(_FLOOD_ALONE_S)  # what the flood reaches with no search
-        alone = flood_doc(flood, before)
+        alone = flood_doc(sent, before)
         for _ in range(runs):
             r = session.plan(request)
             quiet.append(
@@ -739,29 +991,35 @@ def _flood_section(
                 }
             )
             tick()
-            before = counters()
-            with _Flood(sender, messages, rate) as flood:
+            before = _counters(daemon)
+            with flooding() as sent:
                 r = session.plan(request)
             flooded.append(
                 {
                     "imagined_pushes": r.imagined_pushes,
                     "wall_s": round(r.wall_s, 4),
                     "pushes_per_s": round(r.imagined_pushes / r.wall_s, 3),
-                    **flood_doc(flood, before),
+                    **flood_doc(sent, before),
                 }
             )
             tick()
-    finally:
-        daemon.request_stop()
-        thread.join(_STOP_TIMEOUT_S)
-        sender.close()
     q = _median([x["pushes_per_s"] for x in quiet])
     f = _median([x["pushes_per_s"] for x in flooded])
     ratio = f / q if q and f is not None else None
     kinds: dict[str, int] = {}
     for _, _, kind in messages:
         kinds[kind] = kinds.get(kind, 0) + 1
+    by_error: dict[str, int] = {}
+    for x in flooded:
+        for k, v in x["refused_by_error"].items():
+            by_error[k] = by_error.get(k, 0) + v
     return {
+        "variant": name,
+        "flood_from": (
+            "a child process, over zenoh (tcp/127.0.0.1) to the daemon's zenoh peer"
+            if cross_process
+            else "a thread of this process, through the in-memory bus"
+        ),
         "scenario": scenario,
         "algo": "tts",
         "iterations": iterations,
@@ -775,8 +1033,20 @@ def _flood_section(
         "ratio": _round(ratio, 4),
         "fewer": _round(None if ratio is None else 1.0 - ratio, 4),
         "median_flood_per_s": _round(_median([x["flood_per_s"] for x in flooded]), 1),
+        "median_accepted": _median([x["accepted"] for x in flooded]),
+        "median_refused_by_transport": _median([x["refused_by_transport"] for x in flooded]),
+        "refused_by_error": dict(sorted(by_error.items())),
         "daemon_failed": [repr(e) for e in failure],
     }
+
+
+def _flood_section(
+    scenario: str, iterations: int, rate: int, runs: int, tmp: Path, tick: Callable[[], None]
+) -> dict[str, Any]:
+    """Measure 4, both variants; the cross-process one is the one judged."""
+    in_process = _flood_variant(scenario, iterations, rate, runs, tmp, tick, cross_process=False)
+    cross = _flood_variant(scenario, iterations, rate, runs, tmp, tick, cross_process=True)
+    return {"judged": "cross_process", "cross_process": cross, "in_process": in_process}
 
 
 # -- the closed-loop matrix -----------------------------------------------------------------
@@ -892,15 +1162,16 @@ def _targets(doc: dict[str, Any], budget_s: float) -> list[dict[str, Any]]:
                 unit="ratio",
             )
         )
-    fl = doc["flood"]
+    fl, inproc = doc["flood"]["cross_process"], doc["flood"]["in_process"]
     fewer = fl["fewer"]
     out.append(
         _target(
-            f"at most {FLOOD_TARGET:.0%} fewer imagined pushes/s under a flood "
-            f"of {fl['flood_rate_asked_per_s']}/s (achieved {fl['median_flood_per_s']}/s)",
+            f"at most {FLOOD_TARGET:.0%} fewer imagined pushes/s under a flood from another "
+            f"process of {fl['flood_rate_asked_per_s']}/s (achieved {fl['median_flood_per_s']}/s)",
             fewer,
             None if fewer is None else fewer <= FLOOD_TARGET,
             unit="fraction",
+            in_process_value=inproc["fewer"],  # the flood a thread of the victim: not judged
         )
     )
     fp = doc["first_plan"]
@@ -936,7 +1207,7 @@ def _fmt(x: Any, spec: str = "") -> str:
 
 def _figure_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
     """(measure, value, detail) per line of :func:`format_figures`."""
-    s, m, rec, fl = doc["startup"], doc["memory"], doc["recording"], doc["flood"]
+    s, m, rec = doc["startup"], doc["memory"], doc["recording"]
     rows = [
         ("start to READY (spawn → READY=1)", f"{_fmt(s['median_ready_s'], '.3f')} s",
          f"python alone {_fmt(s['median_python_s'], '.3f')} s, with the daemon's imports "
@@ -962,15 +1233,24 @@ def _figure_rows(doc: dict[str, Any]) -> list[tuple[str, str, str]]:
             f"{_fmt(d['median_wall_per_sim_s_recorded'], '.3f')} / "
             f"{_fmt(d['median_wall_per_sim_s_plain'], '.3f')} ({d['scenario']})",
         ))  # fmt: skip
-    alone = fl.get("flood_alone") or {}
-    rows.append((
-        "imagined pushes/s, flooded / quiet",
-        f"{_fmt(fl['median_pushes_per_s_flooded'], '.1f')} / "
-        f"{_fmt(fl['median_pushes_per_s_quiet'], '.1f')}",
-        f"ratio {_fmt(fl['ratio'], '.3f')}; flood {_fmt(fl['median_flood_per_s'], '.0f')}/s "
-        f"achieved of {fl['flood_rate_asked_per_s']}/s (alone "
-        f"{_fmt(alone.get('flood_per_s'), '.0f')}/s)",
-    ))  # fmt: skip
+    for variant, label in (
+        ("cross_process", "flood from a process"),
+        ("in_process", "flood from a thread"),
+    ):
+        fl = doc["flood"][variant]
+        alone = fl.get("flood_alone") or {}
+        errors = ", ".join(f"{k} {v}" for k, v in fl["refused_by_error"].items()) or "none"
+        rows.append((
+            f"imagined pushes/s, flooded / quiet ({label})",
+            f"{_fmt(fl['median_pushes_per_s_flooded'], '.1f')} / "
+            f"{_fmt(fl['median_pushes_per_s_quiet'], '.1f')}",
+            f"ratio {_fmt(fl['ratio'], '.3f')}; flood {_fmt(fl['median_flood_per_s'], '.0f')}/s "
+            f"achieved of {fl['flood_rate_asked_per_s']}/s (alone "
+            f"{_fmt(alone.get('flood_per_s'), '.0f')}/s); accepted "
+            f"{_fmt(fl['median_accepted'], 'g')}, refused "
+            f"{_fmt(fl['median_refused_by_transport'], 'g')} by the transport (median a run; "
+            f"all runs: {errors})",
+        ))  # fmt: skip
     fp = doc["first_plan"]
     if fp is not None:
         rows.append((
@@ -1044,8 +1324,9 @@ def run(args: argparse.Namespace) -> int:
     probe = max(names, key=lambda n: (counts[n], -names.index(n)))
     runs, seeds = args.runs, args.seeds
     matrix = [(n, s, mode) for n in names for s in range(seeds) for mode in (True, False)]
-    # progress: start runs; throughput pairs; flood pairs; daemon recording pairs; cases
-    total = runs + 2 * runs + 2 * runs + (2 * runs + len(matrix) if with_world else 0)
+    # progress: start runs; throughput pairs; flood pairs (two variants); daemon recording
+    # pairs; cases
+    total = runs + 2 * runs + 4 * runs + (2 * runs + len(matrix) if with_world else 0)
     bar = tqdm(total=total, desc="daemon", file=sys.stderr)
 
     def tick() -> None:
