@@ -201,6 +201,7 @@ class DaemonLogic:
         self._last_drive_try_ns: int | None = None
         self._backoff_until_ns: int | None = None
         self._backoffs = 0
+        self._arrived = False
         self._plan: _Plan | None = None
         self._executor: PushExecutor | None = None
         self._settle_until_ns: int | None = None
@@ -606,15 +607,10 @@ class DaemonLogic:
         """Drive on to the goal region; every half second check that it can still be
         reached from where the robot is (objects come into view, a bumped object moves):
         when it cannot, the way is blocked again."""
-        if self.at_goal():
-            if self._drive is not None or self.detail != "at the goal":
-                if self._drive is not None:
-                    self._drive.stop()
-                self._drive = None
-                self.hw.set_wheel_speeds(0, 0)
-                self.detail = "at the goal"
-                self.out.decide("arrived", self._t(), {"pose": _pose_doc(self.hw.pose())})
-            return
+        if self._arrived:
+            if self.at_goal():
+                return  # there, wheels stopped
+            self._arrived = False  # moved out of it (pushed, or the map's noise): go again
         now = self.now_ns or 0
         if self._backoff_until_ns is not None:
             if now < self._backoff_until_ns:
@@ -667,12 +663,19 @@ class DaemonLogic:
                 )  # fmt: skip
         if self._drive is None:
             return
+        # The drive goes on to its point inside the goal region (a robot radius from its
+        # edges), not to the edge, where the pose's noise would put it in and out.
         status = self._drive.tick(self.now_s)
         if status is not Status.RUNNING:
             self._drive.stop()
             self.hw.set_wheel_speeds(0, 0)
-            self._drive = None  # short of the goal region: the next check drives again
-            self.out.decide("drive", self._t(), {"outcome": status.value, "retry": True})
+            self._drive = None
+            if self.at_goal():
+                self._arrived = True
+                self.detail = "at the goal"
+                self.out.decide("arrived", self._t(), {"pose": _pose_doc(self.hw.pose())})
+            else:  # short of the goal region: the next check drives again
+                self.out.decide("drive", self._t(), {"outcome": status.value, "retry": True})
 
     # -- state and status -----------------------------------------------------------------------
     def _t(self) -> int:
@@ -696,7 +699,7 @@ class DaemonLogic:
             self.state,
             self.detail,
             utility=min(1000.0, max(0.0, round(self._utility, 4))),
-            at_goal=self.at_goal(),
+            at_goal=self._arrived and self.at_goal(),
             plans=self.plans,
             pushes=self.pushes,
             replans=self.replans,
