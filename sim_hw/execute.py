@@ -26,14 +26,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from onboard.clock import SimClock
-from onboard.control import CONTROL_PERIOD_S, Approach, PushExecutor, Status
+from onboard.control import CONTROL_PERIOD_S, PushExecutor, Status
+from onboard.daemon.world import ImaginedWorld
 from onboard.epuck import EPUCK1, EPuckSpec
 from onboard.obstruction.actions import PushAction
-from onboard.obstruction.imagination import Imagination, ImaginedState, read_state
-from onboard.obstruction.world import BuiltScene, ObstructionScene, build_scene
+from onboard.obstruction.imagination import Imagination, read_state
+from onboard.obstruction.world import ObstructionScene, build_scene
 from onboard.physics import PhysicsWorld
 from sim_hw.hardware import EmulatedEPuck
 
@@ -56,31 +55,6 @@ class ExecutionReport:
         return dict(self.__dict__)
 
 
-class _GroundTruth:
-    """The executor's world model in the emulation: the objects where they are."""
-
-    def __init__(
-        self, planner_view: Imagination, world: PhysicsWorld, built: BuiltScene, bot: EmulatedEPuck
-    ) -> None:
-        self.planner_view = planner_view
-        self._client = world.client_id
-        self._objects = built.object_ids
-        self._robot_body = bot.body.body_id
-
-    def state(self) -> ImaginedState:
-        return read_state(self._client, self._objects, self._robot_body)
-
-    def approach(self, push: PushAction) -> Approach:
-        target, reach = self.planner_view.approach(self.state(), push, with_path=True)
-        path = None
-        if reach.path is not None:
-            path = tuple((float(x), float(y)) for x, y in np.asarray(reach.path, dtype=float))
-        return Approach(target, bool(reach.reachable), path)
-
-    def utility(self) -> float:
-        return self.planner_view.utility(self.state()).score
-
-
 def execute_plan(
     scene: ObstructionScene,
     actions: list[PushAction],
@@ -96,7 +70,11 @@ def execute_plan(
         r0 = scene.robots[0]
         bot = EmulatedEPuck(world, robot, (r0.x_m, r0.y_m), r0.yaw_rad, clock=clock)
         bot.run_for(_SETTLE_BEFORE_S)
-        truth = _GroundTruth(planner_view, world, built, bot)
+        # The executor's world model in the emulation: the objects where they are.
+        truth = ImaginedWorld(
+            planner_view,
+            lambda: read_state(world.client_id, built.object_ids, bot.body.body_id),
+        )
         u0 = truth.utility()
         report = ExecutionReport(scene.name, u0, u0, u0 >= 1.0, predicted_utility)
         executor = PushExecutor(bot, truth, actions)

@@ -48,12 +48,13 @@ from typing import Any, Protocol
 import numpy as np
 
 from onboard.clock import ns_from_s
-from onboard.control import CONTROL_PERIOD_S, Approach, FollowPath, PushExecutor, Status
+from onboard.control import CONTROL_PERIOD_S, FollowPath, PushExecutor, Status
 from onboard.daemon.config import DaemonConfig
 from onboard.daemon.remote import RemoteEPuck
+from onboard.daemon.world import ImaginedWorld
 from onboard.epuck import EPuckSpec
 from onboard.fusion import ObjectTracker
-from onboard.geometry import Pose2D
+from onboard.geometry import Pose2D, wrap_angle_rad, yaw_from_quat
 from onboard.messages import keys
 from onboard.messages.envelope import Envelope
 from onboard.messages.errors import (
@@ -113,34 +114,6 @@ class PlanBudget:
     iterations: int | None
 
 
-def _yaw_of(q: tuple[float, float, float, float]) -> float:
-    x, y, z, w = q
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def _angle_diff(a: float, b: float) -> float:
-    return abs((a - b + math.pi) % (2.0 * math.pi) - math.pi)
-
-
-class _MapWorld:
-    """The executor's world model on the robot: the fused map, the localised robot."""
-
-    def __init__(self, logic: DaemonLogic, scene: ObstructionScene) -> None:
-        self.logic = logic
-        self.geometry = Imagination(scene, robot=logic.spec)  # never opened: geometry only
-
-    def approach(self, push: PushAction) -> Approach:
-        state = self.logic.fused_state(self.geometry.scene)
-        target, reach = self.geometry.approach(state, push, with_path=True)
-        path = None
-        if reach.path is not None:
-            path = tuple((float(x), float(y)) for x, y in np.asarray(reach.path, dtype=float))
-        return Approach(target, bool(reach.reachable), path)
-
-    def utility(self) -> float:
-        return self.geometry.utility(self.logic.fused_state(self.geometry.scene)).score
-
-
 @dataclass
 class _Plan:
     index: int
@@ -148,7 +121,7 @@ class _Plan:
     actions: tuple[PushAction, ...]  # the pushes to execute: the plan's most useful prefix
     scene: ObstructionScene
     predicted: list[ImaginedState]  # the state after each push, as imagined
-    world: _MapWorld
+    world: ImaginedWorld  # the executor's world model: the fused map, the localised robot
     next_push: int = 0
 
 
@@ -374,13 +347,7 @@ class DaemonLogic:
         )
         result = self.session.plan(request)
         self.plans += 1
-        predicted, utilities = [], []
-        with Imagination(scene, robot=self.spec) as im:
-            state = result.initial_state
-            for a in result.actions:
-                state = im.push(state, a).state
-                predicted.append(state)
-                utilities.append(im.utility(state).score)
+        predicted, utilities = list(result.predicted_states), list(result.predicted_utilities)
         # The search judges a plan from the states it met on the way, which may be other
         # nodes' (transplanted); replayed from the scene as observed, the plan may do
         # less. Execute the prefix that does most: its last pushes add nothing.
@@ -439,7 +406,9 @@ class DaemonLogic:
             self.out.decide("replan", self._t(), {"plan": k, "after_push": None, "why": why})
             self._set_state(DaemonState.BLOCKED, why)
             return
-        self._plan = _Plan(k, result, tuple(actions), scene, predicted, _MapWorld(self, scene))
+        # The plan's scene gives the geometry only (its imagination is never opened).
+        world = ImaginedWorld(Imagination(scene, robot=self.spec), lambda: self.fused_state(scene))
+        self._plan = _Plan(k, result, tuple(actions), scene, predicted, world)
         if self._cleared_scene is None:
             self._cleared_scene = (result, scene)  # the scene as found: what is remembered
         self._begin_push()
@@ -486,7 +455,7 @@ class DaemonLogic:
             default=0.0,
         )
         drift_rad = max(
-            (_angle_diff(_yaw_of(a), _yaw_of(b))
+            (abs(wrap_angle_rad(yaw_from_quat(a) - yaw_from_quat(b)))
              for a, b in zip(imagined.orientations_xyzw, observed.orientations_xyzw, strict=True)),
             default=0.0,
         )  # fmt: skip
@@ -728,7 +697,7 @@ def _state_doc(state: ImaginedState) -> dict[str, Any]:
     return {
         "positions_m": [[round(v, 4) for v in p] for p in state.positions_m],
         "orientations_xyzw": [[round(v, 6) for v in q] for q in state.orientations_xyzw],
-        "yaw_deg": [round(math.degrees(_yaw_of(q)), 2) for q in state.orientations_xyzw],
+        "yaw_deg": [round(math.degrees(yaw_from_quat(q)), 2) for q in state.orientations_xyzw],
         "robot": [
             round(state.robot.x_m, 4),
             round(state.robot.y_m, 4),

@@ -195,6 +195,10 @@ class PlanResult:
     recalls_run: int = 0  # EBTTS: scene recalls the search ran (the others were cached)
     recalls_cached: int = 0  # EBTTS: recalls answered from the session's cache
     tree: dict[str, Any] | None = field(default=None, repr=False)  # with include_tree
+    # The plan replayed from the scene: the state and the utility after each push (the
+    # last ones are predicted_state and predicted_utility).
+    predicted_states: tuple[ImaginedState, ...] = field(default=(), repr=False)
+    predicted_utilities: tuple[float, ...] = ()
 
     @property
     def scene(self) -> ObstructionScene:
@@ -318,10 +322,13 @@ class PlanningSession:
                 clock=self.clock.now_s,
             )
             search_pushes = im.pushes
-            state = s0
+            # The plan replayed from the scene: the state and utility after each push.
+            state, states, utilities = s0, [], []
             for a in out.plan.actions:
                 state = im.push(state, a).state
-            final_u = im.utility(state).score
+                states.append(state)
+                utilities.append(im.utility(state).score)
+            final_u = utilities[-1] if utilities else u0
         wall_s = watch.elapsed_s
         after = (experience.recalls, experience.hits) if experience is not None else (0, 0)
         actions = tuple(out.plan.actions)
@@ -345,6 +352,8 @@ class PlanningSession:
             reaches_goal=bool(out.plan.reaches_goal),
             initial_state=s0,
             predicted_state=state,
+            predicted_states=tuple(states),
+            predicted_utilities=tuple(utilities),
             initial_utility=u0,
             predicted_utility=final_u,
             resources_used_m=out.plan.resources_used,
