@@ -216,6 +216,13 @@ class DaemonConfig:
         return plain(self)
 
     @property
+    def models_dir(self) -> Path:
+        """The recall model folder: ``models.dir``, else the default one."""
+        from onboard.paths import models_dir
+
+        return Path(self.models.dir) if self.models.dir else models_dir()
+
+    @property
     def state_dir(self) -> Path:
         """Where the daemon keeps its state (experience memory, recordings)."""
         if self.state.dir:

@@ -132,15 +132,12 @@ def replay(files: Sequence[str | Path], *, models_dir: str | Path | None = None)
             hint="record with `onboard run` (recording.enabled = true)",
         )  # fmt: skip
     config = _config_of(start["config"], str(paths[0]))
-    from onboard.paths import models_dir as default_models
     from onboard.recall.model import load_model
 
-    mdir = Path(models_dir or config.models.dir or default_models())
+    mdir = Path(models_dir) if models_dir else config.models_dir
     model = load_model(mdir)
     want = start.get("models", {}).get("manifest_sha256")
-    import hashlib
-
-    have = hashlib.sha256((mdir / "manifest.json").read_bytes()).hexdigest()
+    have = model.fingerprint
     if want and want != have:
         raise ReplayError(
             "the recall model differs from the one the run used", subject=str(mdir),

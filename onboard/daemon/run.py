@@ -177,7 +177,7 @@ class Daemon:
         cfg = self.config
         from onboard.recall.model import load_model
 
-        model = load_model(cfg.models.dir or _models_dir())
+        model = load_model(cfg.models_dir)
         scene = load_scene(cfg.world.scenario)
         if not scene.objects:
             raise DaemonConfigError(
@@ -275,7 +275,7 @@ class Daemon:
             return ExperienceMemory.load(path, dimensions=model.n_components)
         seed = Path(cfg.models.seed_experience) if cfg.models.seed_experience else None
         if seed is None:
-            seed = Path(cfg.models.dir or _models_dir()) / "experience.json"
+            seed = cfg.models_dir / "experience.json"
         memory = (
             ExperienceMemory.load(seed, dimensions=model.n_components)
             if seed.exists()
@@ -325,9 +325,7 @@ class Daemon:
             "memory": memory.to_dict(),
             "models": {
                 "n_components": model.n_components,
-                "manifest_sha256": _sha256(
-                    Path(self.config.models.dir or _models_dir()) / "manifest.json"
-                ),
+                "manifest_sha256": model.fingerprint,
             },
         }
         rec.write(CONFIG_TOPIC, self.clock.now_ns(), doc)
@@ -490,18 +488,6 @@ def _describe(kind: str, doc: dict[str, Any]) -> str:
     if kind == "ready":
         return f"ready in {doc['in_s']} s"
     return f"{kind}: {json.dumps(doc)[:200]}"
-
-
-def _sha256(path: Path) -> str:
-    import hashlib
-
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def _models_dir() -> Path:
-    from onboard.paths import models_dir
-
-    return models_dir()
 
 
 def run_daemon(config: DaemonConfig) -> int:

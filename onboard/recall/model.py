@@ -78,6 +78,9 @@ class RecallModel:
     similarity_scale: float  # distance at which the similarity is 1/2
     meta: dict[str, Any] = field(default_factory=dict)
     source: str = ""  # the manifest it was loaded from ("" if made in memory): errors name it
+    # sha256 of that manifest, which holds the sha256 of every array file: the model's
+    # identity (a recording names the model it was made with by it)
+    fingerprint: str = ""
     _sq_norms: np.ndarray | None = field(default=None, repr=False)
 
     @property
@@ -435,4 +438,5 @@ def load_model(model_dir: str | Path) -> RecallModel:
         similarity_scale=float(manifest["similarity_scale"]),
         meta={k: v for k, v in manifest.items() if k not in _KNOWN_KEYS},
         source=str(root / MANIFEST),
+        fingerprint=_file_sha256(root / MANIFEST),
     )
