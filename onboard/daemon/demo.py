@@ -248,18 +248,18 @@ def run_demo(
     for rid in ids:
         run_files = _last_run(sorted(_recordings(out_dir, rid) - existing[rid]))
         result.files[rid] = [str(f) for f in run_files]
+        log = _read_run(run_files)
         if picture and run_files:
-            png = _picture(run_files, out_dir / f"{rid}.png", rid)
+            png = _picture(log, run_files[0], out_dir / f"{rid}.png", rid)
             if png is not None:
                 result.files[rid].append(str(png))
-        ends = [t for t, _ in _timed_decisions(run_files, ("cleared", "arrived", "state"))]
-        start = _first_tick_ns(run_files)
-        if ends and start is not None:
+        ends = [t for t, kind, _ in log.decisions if kind in ("cleared", "arrived", "state")]
+        if ends and log.first_tick_ns is not None:
             # From the first clock tick the daemon heard to its last decision.
-            result.per_robot[rid]["sim_s"] = round((max(ends) - start) / 1e9, 2)
+            result.per_robot[rid]["sim_s"] = round((max(ends) - log.first_tick_ns) / 1e9, 2)
             result.sim_s = max(result.sim_s, result.per_robot[rid]["sim_s"])
-        plan_docs = _decisions(run_files, "plan")
-        result.per_robot[rid]["pushes_planned"] = sum(len(d["actions"]) for d in plan_docs)
+        planned = sum(len(d["actions"]) for d in log.of("plan"))
+        result.per_robot[rid]["pushes_planned"] = planned
     return result
 
 
@@ -299,47 +299,33 @@ def _last_run(files: list[Path]) -> list[Path]:
     return sorted(f for f in files if f.name.rsplit("_", 1)[0] == stem)
 
 
-def _first_tick_ns(files: list[Path]) -> int | None:
+@dataclass
+class _RunLog:
+    """What the demo reads of a robot's recording, in one pass: when the daemon heard
+    its first clock tick, and its decisions (log time, kind, document) in order."""
+
+    first_tick_ns: int | None = None
+    decisions: list[tuple[int, str, dict[str, Any]]] = field(default_factory=list)
+
+    def of(self, kind: str) -> list[dict[str, Any]]:
+        return [doc for _, k, doc in self.decisions if k == kind]
+
+
+def _read_run(files: list[Path]) -> _RunLog:
     from onboard.recording.reader import read_messages
 
+    log = _RunLog()
     for f in files:
         try:
-            for m in read_messages(
-                f, ["/in/sim/clock"], log_time_order=False, allow_truncated=True
-            ):
-                return m.log_time_ns
+            for m in read_messages(f, log_time_order=False, allow_truncated=True, decode=False):
+                if m.topic == "/in/sim/clock" and log.first_tick_ns is None:
+                    log.first_tick_ns = m.log_time_ns
+                elif m.topic.startswith("/decisions/"):
+                    doc = json.loads(m.data)
+                    log.decisions.append((m.log_time_ns, m.topic.rsplit("/", 1)[1], doc))
         except OnboardError:
-            continue
-    return None
-
-
-def _timed_decisions(files: list[Path], kinds: tuple[str, ...]) -> list[tuple[int, Any]]:
-    from onboard.recording.reader import read_messages
-
-    topics = [f"/decisions/{k}" for k in kinds]
-    out: list[tuple[int, Any]] = []
-    for f in files:
-        try:
-            for m in read_messages(f, topics, log_time_order=False, allow_truncated=True):
-                out.append((m.log_time_ns, m.payload))
-        except OnboardError:
-            continue
-    return out
-
-
-def _decisions(files: list[Path], kind: str) -> list[dict[str, Any]]:
-    from onboard.recording.reader import read_messages
-
-    out: list[dict[str, Any]] = []
-    for f in files:
-        try:
-            for m in read_messages(
-                f, [f"/decisions/{kind}"], log_time_order=False, allow_truncated=True
-            ):
-                out.append(m.payload)
-        except OnboardError:
-            continue
-    return out
+            continue  # a damaged file: what it held before the damage is kept
+    return log
 
 
 def _scene_of(plan: dict[str, Any], source: Path) -> Any:
@@ -363,11 +349,11 @@ def _start_centre(doc: dict[str, Any]) -> list[float]:
     return [(x0 + x1) / 2, (y0 + y1) / 2, 0.0]
 
 
-def _picture(files: list[Path], path: Path, rid: str) -> Path | None:
-    """Before (the scene of the first plan) and after (every object where the map had
-    it at the last push) of one robot's run; None without a plan or without matplotlib."""
-    plans = _decisions(files, "plan")
-    pushes = _decisions(files, "push")
+def _picture(log: _RunLog, source: Path, path: Path, rid: str) -> Path | None:
+    """The scene of the last plan that pushed (later plans hold the objects seen on the
+    way) before, and every object where the map had it after its last push; None
+    without a plan or without matplotlib."""
+    plans, pushes = log.of("plan"), log.of("push")
     if not plans:
         return None
     try:
@@ -376,37 +362,20 @@ def _picture(files: list[Path], path: Path, rid: str) -> Path | None:
         return None
     from onboard.geometry import Pose2D
     from onboard.obstruction.drawing import draw_plan
-    from onboard.obstruction.imagination import ImaginedState
+    from onboard.obstruction.imagination import Imagination, ImaginedState
 
-    scene = _scene_of(plans[0], files[0])
-    before = ImaginedState(
-        tuple(tuple(o.position_m) for o in scene.objects),
-        tuple(tuple(o.orientation_xyzw) for o in scene.objects),
-        scene.robots[0],
-    )  # type: ignore[arg-type]
-    after = before
-    last = next((p for p in reversed(pushes) if p["plan"] == len(plans) - 1), None)
-    if last is not None and len(plans) == 1:
+    index = max((p["plan"] for p in pushes), default=0)
+    plan = next(p for p in plans if p["index"] == index)
+    scene = _scene_of(plan, source)
+    before = after = Imagination(scene).initial_state()  # geometry only: no world opened
+    last = next((p for p in reversed(pushes) if p["plan"] == index), None)
+    if last is not None:
         obs = last["observed"]
         after = ImaginedState(
             tuple(tuple(p) for p in obs["positions_m"]),
             tuple(tuple(q) for q in obs["orientations_xyzw"]),
             Pose2D(*obs["robot"]),
         )  # type: ignore[arg-type]
-    elif last is not None:
-        # Later plans are made of more objects (those seen on the way): draw the last
-        # plan's scene as it was observed at its last push.
-        scene = _scene_of(plans[-1], files[0])
-        obs = last["observed"]
-        before = ImaginedState(
-            tuple(tuple(o.position_m) for o in scene.objects),
-            tuple(tuple(o.orientation_xyzw) for o in scene.objects),
-            scene.robots[0],
-        )  # type: ignore[arg-type]
-        after = ImaginedState(
-            tuple(tuple(p) for p in obs["positions_m"]),
-            tuple(tuple(q) for q in obs["orientations_xyzw"]),
-            Pose2D(*obs["robot"]),
-        )  # type: ignore[arg-type]
-    actions = plans[-1]["actions"] if last is not None else plans[0]["actions"]
-    return draw_plan(scene, before, after, path, title=f"{rid}: {scene.name}", actions=actions)
+    return draw_plan(
+        scene, before, after, path, title=f"{rid}: {scene.name}", actions=plan["actions"]
+    )
