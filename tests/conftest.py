@@ -18,12 +18,15 @@ import importlib
 import subprocess
 import sys
 import sysconfig
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import pytest
 from hypothesis import settings
+
+from onboard.transport.zenoh import free_loopback_port
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -118,6 +121,50 @@ def console_script() -> Callable[[str], Path]:
         raise AssertionError(f"no console script {name!r}: run `pip install -e '.[dev]'`")
 
     return find
+
+
+class PipeLines(threading.Thread):
+    """A child's text pipe read line by line; ``seen`` is set when a line holds
+    ``marker``, or when the pipe closes (the process is gone)."""
+
+    def __init__(self, pipe: Any, marker: str) -> None:
+        super().__init__(daemon=True)
+        self.pipe, self.marker = pipe, marker
+        self.lines: list[str] = []
+        self.seen = threading.Event()
+        self.start()
+
+    def run(self) -> None:
+        for line in self.pipe:
+            self.lines.append(line)
+            if self.marker in line:
+                self.seen.set()
+        self.seen.set()
+
+
+def _start_sim_hw_serve(
+    command: Sequence[str | Path], args: Sequence[str], *, timeout_s: float = 60.0
+) -> tuple[subprocess.Popen, PipeLines, int]:
+    argv_head = [str(a) for a in command]
+    for _ in range(3):
+        port = free_loopback_port()
+        argv = [*argv_head, "serve", *args, "--listen", f"tcp/127.0.0.1:{port}"]
+        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        err = PipeLines(proc.stderr, "sim-hw serve:")
+        assert err.seen.wait(timeout_s), "sim-hw serve did not start"
+        if proc.poll() is None:
+            return proc, err, port
+        proc.wait()
+        assert "in use" in "".join(err.lines), err.lines  # taken since it was free
+    raise AssertionError("no free port in 3 tries")
+
+
+@pytest.fixture
+def sim_hw_serve() -> Callable[..., tuple[subprocess.Popen, PipeLines, int]]:
+    """``sim_hw_serve(command, args, timeout_s=60)``: ``COMMAND serve ARGS`` listening
+    on a free loopback port, once it says it serves (a port taken between the probe and
+    the bind is tried again); the process, its stderr lines and the port."""
+    return _start_sim_hw_serve
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

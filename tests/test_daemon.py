@@ -849,61 +849,6 @@ def test_a_daemon_started_twice_in_one_second_keeps_both_recordings(tmp_path, mo
 # --- a real `onboard run` ------------------------------------------------------------------
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class _Lines(threading.Thread):
-    """Reads a pipe line by line; ``seen`` is set when a line holds ``marker`` (or the
-    pipe closes)."""
-
-    def __init__(self, pipe: Any, marker: str) -> None:
-        super().__init__(daemon=True)
-        self.pipe, self.marker = pipe, marker
-        self.lines: list[str] = []
-        self.seen = threading.Event()
-        self.start()
-
-    def run(self) -> None:
-        for line in self.pipe:
-            self.lines.append(line)
-            if self.marker in line:
-                self.seen.set()
-        self.seen.set()
-
-
-def _start_sim_hw() -> tuple[subprocess.Popen, _Lines, int]:
-    """``python -m sim_hw serve --lockstep`` on one-box at 5 x real time, listening on a free
-    loopback port."""
-    for _ in range(3):
-        port = _free_port()
-        argv = [
-            sys.executable,
-            "-m",
-            "sim_hw",
-            "serve",
-            "--scenario",
-            "one-box",
-            "--robots",
-            "1",
-            "--listen",
-            f"tcp/127.0.0.1:{port}",
-            "--lockstep",
-            "--speed",
-            "5",
-        ]
-        proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        err = _Lines(proc.stderr, "sim-hw serve:")
-        assert err.seen.wait(TIMEOUT_S), "sim-hw serve did not start"
-        if proc.poll() is None:
-            return proc, err, port
-        proc.wait()
-        assert "in use" in "".join(err.lines), err.lines
-    raise AssertionError("no free port in 3 tries")
-
-
 class _FakeSystemd:
     """The notify socket systemd would bind: every datagram, in order."""
 
@@ -954,8 +899,13 @@ def _stop(proc: subprocess.Popen) -> None:
 
 
 @pytest.mark.slow
-def test_onboard_run_is_ready_then_stops_cleanly_on_sigterm(tmp_path, fake_systemd):
-    sim, sim_err, port = _start_sim_hw()
+def test_onboard_run_is_ready_then_stops_cleanly_on_sigterm(tmp_path, fake_systemd, sim_hw_serve):
+    # One-box in lockstep at 5 x real time.
+    sim, sim_err, port = sim_hw_serve(
+        [sys.executable, "-m", "sim_hw"],
+        ["--scenario", "one-box", "--robots", "1", "--lockstep", "--speed", "5"],
+        timeout_s=TIMEOUT_S,
+    )
     recordings = tmp_path / "recordings"
     argv = [
         sys.executable,

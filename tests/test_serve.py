@@ -14,7 +14,6 @@ import json
 import math
 import signal
 import socket
-import subprocess
 import threading
 import time
 from collections.abc import Iterator
@@ -388,12 +387,6 @@ def _one_line_error(r, *needles: str) -> None:
         assert n in lines[0], (n, lines[0])
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_bad_input_is_one_line_and_exit_status_2(cli):
     serve = ("sim-hw", "serve", "--duration-s", "0.05")
     _one_line_error(cli(*serve, "--scenario", "no-such", "--robots", "1"), "no-such")
@@ -411,43 +404,11 @@ def test_bad_input_is_one_line_and_exit_status_2(cli):
         _one_line_error(r, str(port), "in use")
 
 
-class _Lines(threading.Thread):
-    """Reads a pipe line by line; ``seen`` is set when a line holds ``marker``."""
-
-    def __init__(self, pipe, marker: str) -> None:
-        super().__init__(daemon=True)
-        self.pipe, self.marker = pipe, marker
-        self.lines: list[str] = []
-        self.seen = threading.Event()
-        self.start()
-
-    def run(self) -> None:
-        for line in self.pipe:
-            self.lines.append(line)
-            if self.marker in line:
-                self.seen.set()
-        self.seen.set()  # the pipe closed: the process is gone
-
-
-def _start_serving(console_script) -> tuple[subprocess.Popen, _Lines, int]:
-    """``sim-hw serve`` listening on a free loopback port, once it says it serves (a port
-    taken between the test's probe and the process's bind is tried again)."""
-    for _ in range(3):
-        port = _free_port()
-        argv = [str(console_script("sim-hw")), "serve", "--scenario", "one-box"]
-        argv += ["--robots", "2", "--listen", f"tcp/127.0.0.1:{port}", "--speed", "4", "--json"]
-        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        err = _Lines(proc.stderr, "sim-hw serve:")
-        assert err.seen.wait(60.0), "sim-hw serve did not start"
-        if proc.poll() is None:
-            return proc, err, port
-        proc.wait()
-        assert "in use" in "".join(err.lines), err.lines
-    raise AssertionError("no free port in 3 tries")
-
-
-def test_serve_process_speaks_zenoh_and_stops_on_sigterm(console_script):
-    proc, err, port = _start_serving(console_script)
+def test_serve_process_speaks_zenoh_and_stops_on_sigterm(console_script, sim_hw_serve):
+    proc, err, port = sim_hw_serve(
+        [console_script("sim-hw")],
+        ["--scenario", "one-box", "--robots", "2", "--speed", "4", "--json"],
+    )
     node = None
     try:
         assert "epuck-01, epuck-02" in "".join(err.lines)

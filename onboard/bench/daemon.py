@@ -186,12 +186,6 @@ def _sim_hw_scenarios() -> list[str] | None:
     return [str(n) for n in names] if isinstance(names, list) else None
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 class _Lines:
     """A child's stderr read line by line in a thread; waits on a line with a deadline."""
 
@@ -259,9 +253,11 @@ def _proc_status_mb(pid: int) -> dict[str, float] | None:
 @contextmanager
 def _sim_hw_serving(scenario: str, seed: int) -> Iterator[int]:
     """``sim-hw serve`` on a free loopback port, in lockstep at real time; the port."""
+    from onboard.transport.zenoh import free_loopback_port
+
     last = ""
     for _ in range(3):
-        port = _free_port()
+        port = free_loopback_port()
         proc = subprocess.Popen(
             [
                 sys.executable,
@@ -394,7 +390,9 @@ def _start_run(
             with _sim_hw_serving(scenario, seed) as port:
                 proc, t0 = spawn([f"tcp/127.0.0.1:{port}"], [])
                 return measure(proc, t0)
-        proc, t0 = spawn([], [f"tcp/127.0.0.1:{_free_port()}"])
+        from onboard.transport.zenoh import free_loopback_port
+
+        proc, t0 = spawn([], [f"tcp/127.0.0.1:{free_loopback_port()}"])
         return measure(proc, t0)
     finally:
         sock.close()
@@ -888,6 +886,7 @@ def _flood_variant(
     from onboard.obstruction.session import PlanningSession, PlanRequest
     from onboard.paths import models_dir
     from onboard.recall.model import load_model
+    from onboard.transport.zenoh import free_loopback_port
 
     now_ns = 100 * 10**9  # the daemon's clock: 100 s
     messages = _flood_messages(scenario, now_ns, seed=0)
@@ -896,7 +895,7 @@ def _flood_variant(
         if cross_process:
             from onboard.transport.zenoh import ZenohConfig, ZenohTransport
 
-            port = _free_port()
+            port = free_loopback_port()
             inner = ZenohTransport(ZenohConfig.loopback(port), ROBOT_ID, clock=SimClock())
         else:
             from onboard.transport.memory import MemoryBus, MemoryTransport

@@ -28,7 +28,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -42,6 +41,7 @@ from onboard.errors import ConfigError, OnboardError, OutputError
 from onboard.messages import keys
 from onboard.messages.types import DaemonState, DaemonStatus
 from onboard.transport.base import LivelinessEvent, Received
+from onboard.transport.zenoh import ZenohConfig, ZenohTransport, free_loopback_port
 
 __all__ = ["DemoResult", "run_demo"]
 
@@ -62,12 +62,6 @@ class DemoResult:
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _robot_ids(n: int) -> list[str]:
@@ -149,10 +143,10 @@ def run_demo(
             f"cannot create the output folder ({exc.strerror})", subject=str(out_dir)
         ) from None
     ids = _robot_ids(robots)
-    port = _free_port()
+    port = free_loopback_port()
     # zenoh peers with scouting off talk only to the peers they are connected to: each
     # daemon connects to the world and to the demo's monitor, which listens.
-    monitor_port = _free_port()
+    monitor_port = free_loopback_port()
     result = DemoResult(scenario, ids)
     say = (lambda text: None) if quiet else (lambda text: print(text, file=sys.stderr, flush=True))
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -166,7 +160,6 @@ def run_demo(
     existing = {rid: _recordings(out_dir, rid) for rid in ids}
     t0 = time.monotonic()
     children: list[tuple[str, subprocess.Popen[bytes], _Pipe]] = []
-    from onboard.transport.zenoh import ZenohConfig, ZenohTransport
 
     monitor = ZenohTransport(
         ZenohConfig.loopback(monitor_port, (port,)), "demo", clock=SystemClock()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import re
+import socket
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,7 +32,14 @@ from onboard.transport.errors import (
     TransportStateError,
 )
 
-__all__ = ["ENCODING", "TlsConfig", "ZenohConfig", "ZenohTransport", "zenoh_config"]
+__all__ = [
+    "ENCODING",
+    "TlsConfig",
+    "ZenohConfig",
+    "ZenohTransport",
+    "free_loopback_port",
+    "zenoh_config",
+]
 
 #: The zenoh encoding of every payload: a msgpack envelope.
 ENCODING = "application/msgpack"
@@ -150,6 +158,15 @@ class ZenohConfig:
         if self.credentials_file:
             out["transport/auth/usrpwd/dictionary_file"] = self.credentials_file
         return out
+
+
+def free_loopback_port() -> int:
+    """A TCP port on 127.0.0.1 that the operating system reports free now (bound to port
+    0 and released): for a node that listens on loopback. Another process may take it
+    before it is bound again; a listener then fails with TransportOpenError."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
 
 
 def zenoh_config(config: ZenohConfig) -> zenoh.Config:
