@@ -1110,93 +1110,65 @@ _CASE_HEADER = (
 # -- the document ----------------------------------------------------------------------------
 
 
-def _target(text: str, value: Any, met: bool | None, **extra: Any) -> dict[str, Any]:
-    return {"target": text, "value": value, "met": met, **extra}
+def _target(
+    text: str, value: float | None, limit: float, unit: str, *, at_least: bool = False, **extra: Any
+) -> dict[str, Any]:
+    """A target: met when ``value`` is at most ``limit`` (``at_least``: at least); None
+    when the measure has no value."""
+    met = None if value is None else (value >= limit if at_least else value <= limit)
+    return {"target": text, "value": value, "met": met, "unit": unit, **extra}
 
 
 def _targets(doc: dict[str, Any], budget_s: float) -> list[dict[str, Any]]:
-    out = []
-    s = doc["startup"]
-    r = s["median_ready_s"]
-    out.append(
-        _target(
-            f"start to READY ≤ {READY_TARGET_S:g} s",
-            r,
-            None if r is None else r <= READY_TARGET_S,
-            unit="s",
-        )
-    )
     m = doc["memory"]
-    peak = (
-        m["median_vmhwm_plan_mb"]
-        if m["median_vmhwm_plan_mb"] is not None
-        else (m["median_vmhwm_ready_mb"])
-    )
-    out.append(
-        _target(
-            f"resident memory ≤ {MEMORY_TARGET_MB:g} MB (peak, after a plan)",
-            peak,
-            None if peak is None else peak <= MEMORY_TARGET_MB,
-            unit="MB",
-        )
-    )
+    peak = m["median_vmhwm_plan_mb"]
+    if peak is None:
+        peak = m["median_vmhwm_ready_mb"]
     rec = doc["recording"]
-    o = rec["overhead"]
-    out.append(
-        _target(
-            f"recording overhead ≤ {RECORDING_TARGET:.0%} (per message)",
-            o,
-            None if o is None else o <= RECORDING_TARGET,
-            unit="ratio",
-        )
-    )
-    d = rec["daemon"]
-    if d is not None:
-        o = d["overhead"]
+    fl, inproc = doc["flood"]["cross_process"], doc["flood"]["in_process"]
+    out = [
+        _target(f"start to READY ≤ {READY_TARGET_S:g} s", doc["startup"]["median_ready_s"],
+                READY_TARGET_S, "s"),
+        _target(f"resident memory ≤ {MEMORY_TARGET_MB:g} MB (peak, after a plan)", peak,
+                MEMORY_TARGET_MB, "MB"),
+        _target(f"recording overhead ≤ {RECORDING_TARGET:.0%} (per message)", rec["overhead"],
+                RECORDING_TARGET, "ratio"),
+    ]  # fmt: skip
+    if rec["daemon"] is not None:
         out.append(
             _target(
                 f"recording overhead ≤ {RECORDING_TARGET:.0%} (the daemon's per-tick work)",
-                o,
-                None if o is None else o <= RECORDING_TARGET,
-                unit="ratio",
+                rec["daemon"]["overhead"], RECORDING_TARGET, "ratio",
             )
-        )
-    fl, inproc = doc["flood"]["cross_process"], doc["flood"]["in_process"]
-    fewer = fl["fewer"]
+        )  # fmt: skip
     out.append(
         _target(
             f"at most {FLOOD_TARGET:.0%} fewer imagined pushes/s under a flood from another "
             f"process of {fl['flood_rate_asked_per_s']}/s (achieved {fl['median_flood_per_s']}/s)",
-            fewer,
-            None if fewer is None else fewer <= FLOOD_TARGET,
-            unit="fraction",
+            fl["fewer"], FLOOD_TARGET, "fraction",
             in_process_value=inproc["fewer"],  # the flood a thread of the victim: not judged
         )
-    )
+    )  # fmt: skip
     fp = doc["first_plan"]
     if fp is not None:
-        v = fp["median_map_to_plan_s"]
+        limit = budget_s + PLAN_LATENCY_MARGIN_S
         out.append(
             _target(
                 f"map showing the blockage to first plan ≤ budget + "
-                f"{PLAN_LATENCY_MARGIN_S * 1000:.0f} ms ({budget_s + PLAN_LATENCY_MARGIN_S:g} s)",
-                v,
-                None if v is None else v <= budget_s + PLAN_LATENCY_MARGIN_S,
-                unit="s",
+                f"{PLAN_LATENCY_MARGIN_S * 1000:.0f} ms ({limit:g} s)",
+                fp["median_map_to_plan_s"], limit, "s",
             )
-        )
+        )  # fmt: skip
     cl = doc["closed_loop"]
     if cl is not None and "closed" in cl["summary"]:
-        v = cl["summary"]["closed"]["cleared_rate_of_planned"]
         out.append(
             _target(
                 f"closed loop clears ≥ {CLOSED_LOOP_TARGET:.0%} of the cases whose first plan "
                 "reaches the goal",
-                v,
-                None if v is None else v >= CLOSED_LOOP_TARGET,
-                unit="rate",
+                cl["summary"]["closed"]["cleared_rate_of_planned"], CLOSED_LOOP_TARGET, "rate",
+                at_least=True,
             )
-        )
+        )  # fmt: skip
     return out
 
 
