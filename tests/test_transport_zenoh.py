@@ -21,6 +21,7 @@ from onboard.clock import ManualClock, SystemClock
 from onboard.messages import keys
 from onboard.messages.types import PoseEstimate
 from onboard.transport import TransportConfigError, TransportOpenError, TransportStateError
+from onboard.transport import zenoh as zenoh_transport
 from onboard.transport.zenoh import TlsConfig, ZenohConfig, ZenohTransport, zenoh_config
 
 TIMEOUT_S = 10.0
@@ -112,6 +113,47 @@ def test_two_peers_exchange_messages_in_order_and_refuse_garbage(peers):
     assert rejected[0].error.field == "body.x_m"
     assert b.stats().rejected_by_error == {"ValidationError": 1}
     assert a.peers() and b.peers()
+
+
+def test_a_burst_of_many_batches_arrives_whole_in_order_and_closing_ends_the_pumps():
+    """Each subscription's pump takes its ring in batches (a burst is several batches and
+    coalescing pauses): nothing of a burst within the ring's capacity is lost or
+    reordered, an exact key and a wildcard expression both deliver the sample's key,
+    and closing the transport ends every pump thread."""
+    a, port = _listener("epuck-01")
+    b = _connector("monitor", port)
+    key = keys.pose("epuck-01")
+    n = 20 * zenoh_transport.BURST
+    assert n < zenoh_transport.RING_CAPACITY
+    got: dict[str, list[float]] = {"exact": [], "wildcard": []}
+    first, done = threading.Event(), {"exact": threading.Event(), "wildcard": threading.Event()}
+
+    def collect(name):
+        def on_message(msg):
+            assert msg.key == key
+            got[name].append(msg.body.x_m)
+            first.set()
+            if msg.body.x_m == (n - 1) / n:
+                done[name].set()
+
+        return on_message
+
+    try:
+        b.subscribe(key, collect("exact"))
+        b.subscribe(keys.all_robots(keys.Topic.POSE), collect("wildcard"))
+        _publish_until(first, lambda: a.publish(key, _pose(-1.0)))
+        for i in range(n):
+            a.publish(key, _pose(i / n))
+        for name in done:
+            assert done[name].wait(TIMEOUT_S), f"the {name} subscription lost the burst's end"
+            ours = [x for x in got[name] if x >= 0]
+            assert ours == [i / n for i in range(n)], name
+        pumps = [t for t in threading.enumerate() if t.name.startswith("zenoh-pump monitor")]
+        assert len(pumps) == 2
+    finally:
+        b.close()
+        a.close()
+    assert not any(t.is_alive() for t in pumps)
 
 
 def test_liveliness_of_a_peer_is_seen_queried_and_lost_when_it_closes():

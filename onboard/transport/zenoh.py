@@ -8,13 +8,28 @@ endpoints plus a :class:`TlsConfig`) are configuration, not code:
 :func:`zenoh_config` is the one place a :class:`ZenohConfig` becomes a
 ``zenoh.Config``.
 
-Callbacks run on zenoh's threads; a callback that blocks delays the deliveries behind
-it. Each published key gets one declared publisher, kept until :meth:`close`.
+Receiving: each subscription's samples wait in a zenoh ring buffer (``RING_CAPACITY``
+samples, filled by zenoh's own threads without Python's interpreter lock) and one
+thread of ours per subscription, its pump, takes them out in batches and delivers
+them. A callback per sample would make zenoh's thread take the interpreter lock for
+every sample: under a flood of 10 000 samples a second that alone took about a tenth
+of a core away from the planner, before any of our own work. The pump blocks in the
+ring's ``recv`` (lock released) when there is nothing, so the first sample after a
+quiet spell is delivered at once; when a batch was large (``BURST`` or more, i.e. a
+flood) it pauses ``COALESCE_S`` before the next, so that a flood costs a few hundred
+wake-ups a second instead of one per sample. A ring that overflows drops its oldest
+samples, uncounted (zenoh keeps no count): it happens only if the pump is starved for
+``RING_CAPACITY`` samples' time, 0.4 s at 10 000 a second. The pump's batch is
+delivered on its thread, one sample at a time; a callback that blocks delays the
+samples behind it. Liveliness changes (rare) keep zenoh's callbacks.
+
+Each published key gets one declared publisher, kept until :meth:`close`.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import re
 import socket
 import threading
@@ -33,7 +48,10 @@ from onboard.transport.errors import (
 )
 
 __all__ = [
+    "BURST",
+    "COALESCE_S",
     "ENCODING",
+    "RING_CAPACITY",
     "TlsConfig",
     "ZenohConfig",
     "ZenohTransport",
@@ -46,6 +64,15 @@ ENCODING = "application/msgpack"
 _MODES = ("peer", "client")
 _ENDPOINT = re.compile(r"(tcp|udp|tls|quic|ws|unixsock-stream)/\S+")
 _SECURE = ("tls", "quic")
+#: Samples a subscription's ring holds between two batches of its pump.
+RING_CAPACITY = 4096
+#: A batch of at least this many samples is a flood: the pump pauses after it ...
+BURST = 64
+#: ... for this long (wall seconds), so a flood is taken in batches.
+COALESCE_S = 0.005
+_MAX_BATCH = 1024  # samples per batch, so that closing waits at most one batch
+_JOIN_S = 2.0  # closing waits this long for a pump's last batch
+_log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -225,13 +252,20 @@ class ZenohTransport(TransportCore):
         pub.put(data)
 
     def _subscribe(self, key_expr: str, deliver: RawDeliver) -> Callable[[], None]:
-        put = zenoh.SampleKind.PUT
+        sub = self.session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(RING_CAPACITY))
+        pump = _Pump(sub, key_expr, deliver)
+        thread = threading.Thread(
+            target=pump.run, name=f"zenoh-pump {self.node_id} {key_expr}", daemon=True
+        )
+        thread.start()
 
-        def on_sample(sample: zenoh.Sample) -> None:
-            if sample.kind == put:  # a DELETE carries no message
-                deliver(str(sample.key_expr), sample.payload.to_bytes())
+        def undeclare() -> None:
+            pump.closing.set()
+            sub.undeclare()  # closes the ring: the pump's recv raises and it ends
+            if thread is not threading.current_thread():
+                thread.join(_JOIN_S)
 
-        return self.session.declare_subscriber(key_expr, on_sample).undeclare
+        return undeclare
 
     def _declare_token(self, key: str) -> Callable[[], None]:
         return self.session.liveliness().declare_token(key).undeclare
@@ -250,3 +284,40 @@ class ZenohTransport(TransportCore):
 
         sub = self.session.liveliness().declare_subscriber(key_expr, on_sample, history=history)
         return sub.undeclare
+
+
+class _Pump:
+    """Takes one subscription's samples out of its zenoh ring in batches and delivers
+    them (see the module docstring)."""
+
+    def __init__(self, sub: Any, key_expr: str, deliver: RawDeliver) -> None:
+        self.ring = sub.handler
+        self.deliver = deliver
+        # A key without wildcards is the key of every sample: no string to build.
+        self.key = None if "*" in key_expr or "$" in key_expr else key_expr
+        self.closing = threading.Event()
+
+    def run(self) -> None:
+        ring, put = self.ring, zenoh.SampleKind.PUT
+        while True:
+            try:
+                sample = ring.recv()  # blocks with the interpreter lock released
+            except zenoh.ZError:
+                return  # the subscription was undeclared
+            n = 0
+            while sample is not None:
+                if sample.kind == put:  # a DELETE carries no message
+                    key = self.key if self.key is not None else str(sample.key_expr)
+                    try:
+                        self.deliver(key, sample.payload.to_bytes())
+                    except Exception:  # a pump that dies would deliver nothing again
+                        _log.exception("delivering a sample of %s failed", key)
+                n += 1
+                if n >= _MAX_BATCH or self.closing.is_set():
+                    break
+                try:
+                    sample = ring.try_recv()
+                except zenoh.ZError:
+                    return
+            if n >= BURST and self.closing.wait(COALESCE_S):
+                return
