@@ -45,16 +45,32 @@ filters (a new scene).
 Deterministic: no randomness, numpy and filterpy only. Times are seconds of the sim
 clock; a time earlier than a filter's own is taken as that filter's time (the state is
 never predicted backwards).
+
+Importing filterpy without scipy.stats. ``filterpy.kalman`` imports ``filterpy.stats``
+(for :func:`logpdf`, behind ``KalmanFilter.log_likelihood`` and ``likelihood``), which
+imports ``scipy.stats`` at module level: 21 MB of the daemon's 128 MB resident at READY
+(measured with VmRSS, scipy 1.17), for likelihoods the tracker never asks for (it calls
+``predict`` and ``update`` and reads ``x`` and ``P``). :func:`_import_kalman_filter`
+therefore imports ``filterpy.kalman`` with a stand-in ``filterpy.stats`` in
+``sys.modules`` whose ``logpdf`` — and any other attribute — imports the real
+``filterpy.stats`` on first use, and removes the stand-in right after, so that any later
+``import filterpy.stats`` (or ``scipy.stats``) gets the real module. Nothing of scipy
+is impersonated: filterpy's own checks of scipy run when its stats module is first used.
+When filterpy or scipy.stats is already imported there is nothing to save and filterpy
+is imported as usual.
 """
 
 from __future__ import annotations
 
+import importlib
 import math
+import sys
+import types
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from onboard.errors import ConfigError, OnboardError
 from onboard.geometry import (
@@ -93,6 +109,42 @@ STEEP_AXIS = 0.9
 """|z| of an object's heading axis (a unit vector) above which the axis is too near the
 vertical (about 64° from the ground) for a heading: the filter is re-initialised with the
 x axis if it is within 45° of the ground, else the y axis (then it is)."""
+
+
+def _import_kalman_filter() -> type:
+    """filterpy's KalmanFilter, imported without loading scipy.stats (module docstring)."""
+    if "filterpy" in sys.modules or "scipy.stats" in sys.modules:
+        from filterpy.kalman import KalmanFilter
+
+        return KalmanFilter
+    name = "filterpy.stats"
+    stand_in = types.ModuleType(name, "filterpy.stats, imported on first use")
+
+    def real() -> types.ModuleType:
+        if sys.modules.get(name) is stand_in:
+            del sys.modules[name]  # used while filterpy.kalman is imported: load it now
+        return importlib.import_module(name)
+
+    def logpdf(*args: Any, **kwargs: Any) -> Any:
+        return real().logpdf(*args, **kwargs)
+
+    def module_getattr(attr: str) -> Any:
+        if attr.startswith("__"):
+            raise AttributeError(attr)
+        return getattr(real(), attr)
+
+    stand_in.logpdf = logpdf  # type: ignore[attr-defined]
+    stand_in.__getattr__ = module_getattr  # type: ignore[method-assign]
+    sys.modules[name] = stand_in
+    try:
+        from filterpy.kalman import KalmanFilter
+    finally:
+        if sys.modules.get(name) is stand_in:
+            del sys.modules[name]
+    return KalmanFilter
+
+
+KalmanFilter = _import_kalman_filter()
 
 # The (x, y, yaw) and (z, roll, pitch) blocks of a 6×6 (x, y, z, roll, pitch, yaw).
 _XYYAW = np.ix_([0, 1, 5], [0, 1, 5])

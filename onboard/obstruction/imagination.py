@@ -22,12 +22,21 @@ answers: *from this state, what does this push do?*
   to the state's poses with zero velocity, so results depend only on (state, action) —
   deterministic, whatever was imagined before. Measured pushes per second:
   ``onboard bench obstruction``.
+* **Memory**: a world costs about 38 MB resident while it is open, 30 MB of it a buffer
+  PyBullet zero-fills for every client, whatever the scene. Closing it frees that to the
+  C allocator, which may keep it: glibc gives the free pages inside its heap back only
+  when asked. Measured (VmRSS, RssAnon): a fresh process planning ``three-objects`` kept
+  39 MB after the plan, every time; one start of ``onboard run`` on the probe scenario
+  in twelve stayed at 143 MB after its first plan instead of 107. :meth:`close`
+  therefore asks for them back (``malloc_trim``, under 2 ms; nothing where the C library
+  has no such call), with what the plan's probing worlds freed before it.
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,6 +127,7 @@ class Imagination:
         if self._world is not None:
             self._world.close()
             self._world = None
+            _return_freed_memory()
 
     def __enter__(self) -> Imagination:
         return self.open()
@@ -224,6 +234,24 @@ class Imagination:
         new = read_state(c, self._objects, rb.body_id)
         pushed = math.hypot(new.robot.x_m - target.x_m, new.robot.y_m - target.y_m)
         return PushOutcome(new, True, float(reach.length_m), pushed)
+
+
+@functools.cache
+def _malloc_trim() -> Callable[[int], int] | None:
+    import ctypes
+
+    try:
+        return ctypes.CDLL(None).malloc_trim
+    except (AttributeError, OSError):
+        return None
+
+
+def _return_freed_memory() -> None:
+    """Ask the C allocator to give the memory freed so far back to the operating system
+    (the module docstring: Memory)."""
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
 
 
 def read_state(client: int, object_ids: Sequence[int], robot_body_id: int) -> ImaginedState:

@@ -101,17 +101,29 @@ extra-object queries, 0.85 for 1 %.
 
 ``work_done`` counts elementary comparisons: one per RRV similarity evaluated and one
 per relative-position check.
+
+The Hungarian step is scipy's ``linear_sum_assignment``, a compiled module of its own
+(``scipy/optimize/_lsap``). Importing it from ``scipy.optimize`` imports that whole
+package as well: 9.5 MB of the daemon's resident memory, at READY and at its peak
+(VmRSS, scipy 1.17), for one function. :func:`_load_assignment` loads the compiled
+module alone from scipy's folder (Python keeps it as ``scipy.optimize._lsap``, which a
+later ``import scipy.optimize`` takes as it is), and falls back to the ordinary import
+when scipy.optimize is already imported or the file is not where scipy 1.17 has it:
+either way it is the same function.
 """
 
 from __future__ import annotations
 
+import importlib.machinery
+import importlib.util
 import math
-from collections.abc import Iterable, Mapping, Sequence
+import sys
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 __all__ = [
     "LoopClosureMatcher",
@@ -125,6 +137,36 @@ __all__ = [
     "SceneObject",
     "match_scenes",
 ]
+
+
+def _load_assignment() -> Callable[..., tuple[np.ndarray, np.ndarray]]:
+    """scipy's ``linear_sum_assignment`` without importing scipy.optimize (module
+    docstring)."""
+    if "scipy.optimize" not in sys.modules:
+        import scipy
+
+        name = "scipy.optimize._lsap"
+        folder = Path(scipy.__file__).parent / "optimize"
+        for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+            path = folder / f"_lsap{suffix}"
+            if not path.is_file():
+                continue
+            loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+            spec = importlib.util.spec_from_file_location(name, path, loader=loader)
+            if spec is None:
+                break
+            try:
+                module = importlib.util.module_from_spec(spec)
+                loader.exec_module(module)
+                return module.linear_sum_assignment
+            except (ImportError, AttributeError):
+                break
+    from scipy.optimize import linear_sum_assignment
+
+    return linear_sum_assignment
+
+
+linear_sum_assignment = _load_assignment()
 
 # ------------------------------------------------------------------------------ keys
 
