@@ -557,6 +557,13 @@ def test_every_message_type_is_a_frozen_dataclass_with_a_closed_bounded_schema()
         "onboard.ObjectMap",
         "onboard.SimClockTick",
         "onboard.DaemonStatus",
+        "onboard.SwarmReport",
+        "onboard.SwarmBid",
+        "onboard.SwarmCampaign",
+        "onboard.SwarmVote",
+        "onboard.SwarmHeartbeat",
+        "onboard.SwarmAck",
+        "onboard.SwarmClosed",
     }
     assert {message_info(t).name for t in WIRE_TYPES} == expected
     assert {"onboard.BodyState", "onboard.Contact", "onboard.ProtocolRun"} <= set(names)

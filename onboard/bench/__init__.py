@@ -31,6 +31,7 @@ BENCHMARKS: tuple[str, ...] = (
     "scenes",
     "obstruction",
     "daemon",
+    "faults",
 )
 
 # Inline markup never spans a blank line (a paragraph break), but may span a line break.

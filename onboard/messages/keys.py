@@ -3,23 +3,35 @@
 Per-robot keys live under ``onboard/<robot_id>/`` (``<id>`` below); the emulated
 world's clock is global.
 
-=====================  =================  ====================  ===========================
-key                    message            publisher             subscribers
-=====================  =================  ====================  ===========================
-onboard/<id>/hw/cmd    WheelCommand       the robot's daemon    the robot's hardware
-onboard/<id>/hw/state  HardwareState      the robot's hardware  its daemon and localisation
-onboard/<id>/pose      PoseEstimate       localisation          every daemon
-onboard/<id>/map       ObjectMap          object-SLAM           the robot's daemon
-onboard/<id>/status    DaemonStatus       the robot's daemon    other daemons, monitors
-onboard/<id>/alive     liveliness token   the robot's daemon    other daemons, monitors
-sim/clock              SimClockTick       the emulated world    every node on sim time
-sim/alive              liveliness token   the emulated world    daemons, onboard demo
-=====================  =================  ====================  ===========================
+============================  =================  ====================  ===========================
+key                           message            publisher             subscribers
+============================  =================  ====================  ===========================
+onboard/<id>/hw/cmd           WheelCommand       the robot's daemon    the robot's hardware
+onboard/<id>/hw/state         HardwareState      the robot's hardware  its daemon and localisation
+onboard/<id>/pose             PoseEstimate       localisation          every daemon
+onboard/<id>/map              ObjectMap          object-SLAM           the robot's daemon
+onboard/<id>/status           DaemonStatus       the robot's daemon    other daemons, monitors
+onboard/<id>/alive            liveliness token   the robot's daemon    other daemons, monitors
+onboard/<id>/swarm/report     SwarmReport        the robot's daemon    every daemon
+onboard/<id>/swarm/bid        SwarmBid           the robot's daemon    every daemon
+onboard/<id>/swarm/campaign   SwarmCampaign      the robot's daemon    every daemon
+onboard/<id>/swarm/vote       SwarmVote          the robot's daemon    every daemon
+onboard/<id>/swarm/heartbeat  SwarmHeartbeat     the robot's daemon    every daemon
+onboard/<id>/swarm/ack        SwarmAck           the robot's daemon    every daemon
+onboard/<id>/swarm/closed     SwarmClosed        the robot's daemon    every daemon
+sim/clock                     SimClockTick       the emulated world    every node on sim time
+sim/alive                     liveliness token   the emulated world    daemons, onboard demo
+============================  =================  ====================  ===========================
 
 In the emulation, sim_hw plays the hardware, the localisation and object-SLAM (it
 serves ground truth) and the world's clock. ``alive`` is a liveliness token, not a
 message: it exists while the daemon's session does, so peers notice a daemon that dies;
 ``sim/alive`` is the emulated world's.
+
+The ``swarm/`` keys carry the leadership protocol among the robots
+(:mod:`onboard.swarm.leadership`): each robot publishes only on its own keys, so a
+receiver checks that the envelope's sender is the robot the key names;
+:func:`all_swarm` is the key expression of every robot's swarm messages.
 
 Build keys with the functions here (:func:`hw_cmd`, ... or :func:`robot_key`), never
 by formatting strings elsewhere; :func:`parse` takes a key apart and
@@ -46,6 +58,13 @@ from onboard.messages.types import (
     ObjectMap,
     PoseEstimate,
     SimClockTick,
+    SwarmAck,
+    SwarmBid,
+    SwarmCampaign,
+    SwarmClosed,
+    SwarmHeartbeat,
+    SwarmReport,
+    SwarmVote,
     WheelCommand,
 )
 
@@ -56,11 +75,13 @@ __all__ = [
     "ROOT",
     "SIM_ALIVE",
     "SIM_CLOCK",
+    "SWARM_TOPICS",
     "KeySpec",
     "ParsedKey",
     "Topic",
     "alive",
     "all_robots",
+    "all_swarm",
     "check_id",
     "check_key",
     "check_key_expr",
@@ -73,6 +94,7 @@ __all__ = [
     "pose",
     "robot_key",
     "status",
+    "swarm_key",
 ]
 
 ROOT = "onboard"
@@ -95,6 +117,13 @@ class Topic(enum.Enum):
     MAP = "map"
     STATUS = "status"
     ALIVE = "alive"
+    SWARM_REPORT = "swarm/report"
+    SWARM_BID = "swarm/bid"
+    SWARM_CAMPAIGN = "swarm/campaign"
+    SWARM_VOTE = "swarm/vote"
+    SWARM_HEARTBEAT = "swarm/heartbeat"
+    SWARM_ACK = "swarm/ack"
+    SWARM_CLOSED = "swarm/closed"
 
 
 @dataclass(frozen=True)
@@ -139,11 +168,35 @@ KEYS: tuple[KeySpec, ...] = (
         "other daemons, monitors",
         Topic.ALIVE,
     ),
+    *(
+        KeySpec(
+            f"onboard/<robot_id>/{topic.value}",
+            message,
+            "the robot's daemon",
+            "every daemon",
+            topic,
+        )
+        for topic, message in (
+            (Topic.SWARM_REPORT, SwarmReport),
+            (Topic.SWARM_BID, SwarmBid),
+            (Topic.SWARM_CAMPAIGN, SwarmCampaign),
+            (Topic.SWARM_VOTE, SwarmVote),
+            (Topic.SWARM_HEARTBEAT, SwarmHeartbeat),
+            (Topic.SWARM_ACK, SwarmAck),
+            (Topic.SWARM_CLOSED, SwarmClosed),
+        )
+    ),
     KeySpec(SIM_CLOCK, SimClockTick, "the emulated world", "every node on sim time"),
     KeySpec(SIM_ALIVE, None, "the emulated world", "daemons, onboard demo"),
 )
 
 _BY_TOPIC = {k.topic: k for k in KEYS if k.topic is not None}
+#: The swarm message type of each swarm topic.
+SWARM_TOPICS: dict[type, Topic] = {
+    k.message: k.topic
+    for k in KEYS
+    if k.topic is not None and k.topic.value.startswith("swarm/") and k.message is not None
+}
 _GLOBAL = {k.template: k for k in KEYS if k.topic is None}
 
 
@@ -196,9 +249,24 @@ def alive(robot_id: str) -> str:
     return robot_key(robot_id, Topic.ALIVE)
 
 
+def swarm_key(robot_id: str, message: object) -> str:
+    """The key robot ``robot_id`` publishes swarm ``message`` (a ``Swarm*`` body or type) on."""
+    cls = message if isinstance(message, type) else type(message)
+    try:
+        topic = SWARM_TOPICS[cls]
+    except KeyError:
+        raise KeyExprError(cls.__name__, "is not a swarm message type") from None
+    return robot_key(robot_id, topic)
+
+
 def all_robots(topic: Topic) -> str:
     """The key expression matching ``topic`` of every robot."""
     return f"{ROOT}/*/{topic.value}"
+
+
+def all_swarm() -> str:
+    """The key expression matching every robot's swarm messages."""
+    return f"{ROOT}/*/swarm/*"
 
 
 def _chunks(text: str, *, wildcards: bool) -> list[str]:
@@ -228,8 +296,10 @@ def check_key_expr(key_expr: str) -> str:
     return key_expr
 
 
+@functools.lru_cache(maxsize=16384)
 def matches(key_expr: str, key: str) -> bool:
-    """Whether the concrete ``key`` is in the set ``key_expr`` denotes."""
+    """Whether the concrete ``key`` is in the set ``key_expr`` denotes. Cached: an
+    in-memory bus asks it for every subscription of every message."""
     pattern = _chunks(key_expr, wildcards=True)
     chunks = _chunks(key, wildcards=False)
     # reach[j]: the pattern so far can match the first j chunks of the key.

@@ -10,7 +10,19 @@ envelope`) on the keys of :mod:`onboard.messages.keys`:
 ``ObjectMap``          object-SLAM: identified objects, pose and covariance
 ``SimClockTick``       simulated time of the emulated world, ns
 ``DaemonStatus``       the daemon's lifecycle state
+``SwarmReport``        a robot found an obstruction: its id, digest and map
+``SwarmBid``           a robot's recall quality q for an obstruction
+``SwarmCampaign``      a request for a pre-vote or a vote in an election
+``SwarmVote``          the answer to a campaign, granted or not
+``SwarmHeartbeat``     the leader of an obstruction renewing its lease
+``SwarmAck``           a follower acknowledging a heartbeat
+``SwarmClosed``        an obstruction is cleared: its election is over
 =====================  ====================================================
+
+The ``Swarm*`` messages are the leadership protocol of :mod:`onboard.swarm.leadership`
+(which says what each field means to it); every one names its obstruction, and every
+message of an election carries its sender's bid, so that any of them tells who is alive
+and what it would bring.
 
 Recording messages are only ever written to MCAP files, bare (no envelope):
 ``BodyState``, ``Contact`` and ``ProtocolRun`` (the interaction dataset, see
@@ -45,10 +57,12 @@ from onboard.messages.schemas import (
 __all__ = [
     "COVARIANCE_LIMIT",
     "MAX_MAP_OBJECTS",
+    "MAX_TERM",
     "MAX_WHEEL_STEPS_S",
     "N_PROXIMITY",
     "POSITION_LIMIT_M",
     "PROXIMITY_RAW_MAX",
+    "ROBOT_ID_PATTERN",
     "BodyState",
     "Contact",
     "DaemonState",
@@ -62,6 +76,13 @@ __all__ = [
     "ProtocolRun",
     "ProtocolRunGeometry",
     "SimClockTick",
+    "SwarmAck",
+    "SwarmBid",
+    "SwarmCampaign",
+    "SwarmClosed",
+    "SwarmHeartbeat",
+    "SwarmReport",
+    "SwarmVote",
     "WheelCommand",
 ]
 
@@ -90,6 +111,17 @@ _DATASET_LIMIT = 1e6
 _DATASET_FLOAT = Float(-_DATASET_LIMIT, _DATASET_LIMIT)
 _DATASET_VEC3 = Array.fixed(_DATASET_FLOAT, 3)
 _COUNT = Int(0, 1_000_000_000)
+
+#: Robot ids in message bodies: the pattern of ``onboard.messages.keys.ID_PATTERN`` (which
+#: this module cannot import; a test checks they are the same).
+ROBOT_ID_PATTERN = r"[a-z0-9][a-z0-9_-]{0,31}"
+#: Election terms and heartbeat rounds: non-negative int63, as sequence numbers are.
+MAX_TERM = _INT63
+_ROBOT_ID = Str(32, 1, ROBOT_ID_PATTERN)
+_OBSTRUCTION_ID = Str(64, 1, r"[A-Za-z0-9_.:-]+")
+_DIGEST = Str(64, 0, r"[0-9a-f]*")
+_TERM = Int(0, MAX_TERM)
+_BID = Float(0.0, 1.0)
 
 
 # -- wire messages ---------------------------------------------------------------------
@@ -217,6 +249,100 @@ class DaemonStatus:
     plans: int = field(default=0, metadata=spec(_COUNT, "searches run since the start"))
     pushes: int = field(default=0, metadata=spec(_COUNT, "pushes executed since the start"))
     replans: int = field(default=0, metadata=spec(_COUNT, "replans since the start"))
+
+
+# -- wire messages: the swarm's leadership protocol --------------------------------------
+
+
+@message_type("onboard.SwarmReport", wire=True)
+@dataclass(frozen=True)
+class SwarmReport:
+    """A robot found its way blocked: the obstruction's id, the digest of the map it
+    observed and that map, so that every robot can judge how well it remembers it."""
+
+    obstruction_id: str = field(metadata=spec(_OBSTRUCTION_ID, "the obstruction's id"))
+    digest: str = field(
+        metadata=spec(_DIGEST, "hex digest of the observed map (onboard.swarm.scene_digest)")
+    )
+    objects: tuple[MappedObject, ...] = field(
+        metadata=spec(Array(Struct(MappedObject), 0, MAX_MAP_OBJECTS), "the observed map")
+    )
+
+
+@message_type("onboard.SwarmBid", wire=True)
+@dataclass(frozen=True)
+class SwarmBid:
+    """A robot's bid to lead the clearing of an obstruction: its recall quality q (its
+    best memory's similarity to the scene), sent when it hears of the obstruction and
+    again while it knows no leader of it."""
+
+    obstruction_id: str = field(metadata=spec(_OBSTRUCTION_ID, "the obstruction's id"))
+    digest: str = field(metadata=spec(_DIGEST, "hex digest of the reported map"))
+    term: int = field(metadata=spec(_TERM, "the sender's current term of this obstruction"))
+    bid: float = field(metadata=spec(_BID, "recall quality q of the sender, in [0, 1]"))
+
+
+@message_type("onboard.SwarmCampaign", wire=True)
+@dataclass(frozen=True)
+class SwarmCampaign:
+    """A candidate asks for votes: a pre-vote (would you vote for me in ``term``? it
+    changes no one's state) or the vote of ``term`` itself."""
+
+    obstruction_id: str = field(metadata=spec(_OBSTRUCTION_ID, "the obstruction's id"))
+    digest: str = field(metadata=spec(_DIGEST, "hex digest of the reported map"))
+    term: int = field(metadata=spec(_TERM, "the term the candidate stands in"))
+    prevote: bool = field(metadata=spec(Bool(), "true: a pre-vote, false: the vote"))
+    bid: float = field(metadata=spec(_BID, "recall quality q of the candidate"))
+
+
+@message_type("onboard.SwarmVote", wire=True)
+@dataclass(frozen=True)
+class SwarmVote:
+    """The answer to a campaign: granted or not, with the voter's own term (a candidate
+    behind the times learns the term from it)."""
+
+    obstruction_id: str = field(metadata=spec(_OBSTRUCTION_ID, "the obstruction's id"))
+    term: int = field(metadata=spec(_TERM, "the term of the campaign answered"))
+    candidate: str = field(metadata=spec(_ROBOT_ID, "the candidate answered"))
+    prevote: bool = field(metadata=spec(Bool(), "true: a pre-vote, false: the vote"))
+    granted: bool = field(metadata=spec(Bool(), "true: the vote is granted"))
+    voter_term: int = field(metadata=spec(_TERM, "the voter's current term"))
+    bid: float = field(metadata=spec(_BID, "recall quality q of the voter"))
+
+
+@message_type("onboard.SwarmHeartbeat", wire=True)
+@dataclass(frozen=True)
+class SwarmHeartbeat:
+    """The leader of an obstruction in ``term``: sent every heartbeat period; a majority
+    acknowledging round ``round`` renews its lease."""
+
+    obstruction_id: str = field(metadata=spec(_OBSTRUCTION_ID, "the obstruction's id"))
+    digest: str = field(metadata=spec(_DIGEST, "hex digest of the reported map"))
+    term: int = field(metadata=spec(_TERM, "the leader's term"))
+    round: int = field(metadata=spec(_TERM, "the heartbeat's number in the term, from 1"))
+    bid: float = field(metadata=spec(_BID, "recall quality q of the leader"))
+
+
+@message_type("onboard.SwarmAck", wire=True)
+@dataclass(frozen=True)
+class SwarmAck:
+    """A follower acknowledges heartbeat ``round`` of ``leader`` in ``term``."""
+
+    obstruction_id: str = field(metadata=spec(_OBSTRUCTION_ID, "the obstruction's id"))
+    term: int = field(metadata=spec(_TERM, "the term of the heartbeat acknowledged"))
+    leader: str = field(metadata=spec(_ROBOT_ID, "the leader acknowledged"))
+    round: int = field(metadata=spec(_TERM, "the heartbeat round acknowledged"))
+    bid: float = field(metadata=spec(_BID, "recall quality q of the follower"))
+
+
+@message_type("onboard.SwarmClosed", wire=True)
+@dataclass(frozen=True)
+class SwarmClosed:
+    """The obstruction is cleared (or given up): its election is over for good."""
+
+    obstruction_id: str = field(metadata=spec(_OBSTRUCTION_ID, "the obstruction's id"))
+    digest: str = field(metadata=spec(_DIGEST, "hex digest of the reported map"))
+    term: int = field(metadata=spec(_TERM, "the sender's term of this obstruction"))
 
 
 # -- recording messages: the interaction dataset ---------------------------------------

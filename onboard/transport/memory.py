@@ -15,6 +15,13 @@ the thread that is delivering). With ``auto_dispatch=False`` nothing is delivere
 
 Like zenoh, a node receives its own publications on its matching subscriptions, and the
 bytes travel as bytes: every delivery is decoded and validated as on the network.
+
+A :class:`Carrier` takes the deliveries over: given one, the bus queues nothing and
+hands each delivery (a message or a liveliness change, with the node ids of its sender
+and its receiver) to the carrier, which runs it when it chooses, several times, or never.
+A fault-injection harness is a carrier (:mod:`onboard.swarm.faults`: loss, delay,
+duplication, reordering, partitions on its own simulated time); without one the bus
+behaves as above.
 """
 
 from __future__ import annotations
@@ -23,19 +30,34 @@ import threading
 from collections import deque
 from collections.abc import Callable
 from itertools import count
+from typing import Protocol
 
 from onboard.clock import Clock
 from onboard.messages import keys
 from onboard.transport.core import RawDeliver, RawLiveliness, TransportCore
 
-__all__ = ["MemoryBus", "MemoryTransport"]
+__all__ = ["Carrier", "MemoryBus", "MemoryTransport"]
+
+
+class Carrier(Protocol):
+    """Takes over a :class:`MemoryBus`'s deliveries (see the module docstring)."""
+
+    def carry(
+        self, sender: str | None, receiver: str | None, key: str, deliver: Callable[[], None]
+    ) -> None:
+        """One delivery on ``key`` from node ``sender`` to node ``receiver`` (None: not a
+        :class:`MemoryTransport`'s): call ``deliver()`` to run it, at most once per call
+        for each copy delivered. A delivery to a subscription closed in the meantime does
+        nothing. For a liveliness change ``sender`` is the token's owner."""
+        ...
 
 
 class MemoryBus:
     """The shared medium of :class:`MemoryTransport` nodes."""
 
-    def __init__(self, *, auto_dispatch: bool = True) -> None:
+    def __init__(self, *, auto_dispatch: bool = True, carrier: Carrier | None = None) -> None:
         self.auto_dispatch = auto_dispatch
+        self.carrier = carrier
         self._lock = threading.Lock()
         self._queue: deque[Callable[[], None]] = deque()
         self._dispatching = False
@@ -43,6 +65,7 @@ class MemoryBus:
         self._subscribers: dict[int, tuple[str, RawDeliver]] = {}
         self._watchers: dict[int, tuple[str, RawLiveliness]] = {}
         self._tokens: dict[int, str] = {}
+        self._owners: dict[int, str | None] = {}  # subscription, watcher or token: its node
 
     @property
     def pending(self) -> int:
@@ -75,10 +98,23 @@ class MemoryBus:
                 self.dispatch()
 
     # -- what the transports call -------------------------------------------------------
-    def _publish(self, key: str, data: bytes) -> None:
+    def _publish(self, key: str, data: bytes, sender: str | None = None) -> None:
         with self._lock:
             targets = [(i, d) for i, (e, d) in self._subscribers.items() if keys.matches(e, key)]
-        self._enqueue([self._delivery(i, d, key, data) for i, d in targets])
+        jobs = [self._delivery(i, d, key, data) for i, d in targets]
+        if self.carrier is not None:
+            self._carry(sender, [i for i, _ in targets], key, jobs)
+            return
+        self._enqueue(jobs)
+
+    def _carry(
+        self, sender: str | None, ids: list[int], key: str, jobs: list[Callable[[], None]]
+    ) -> None:
+        assert self.carrier is not None
+        with self._lock:
+            receivers = [self._owners.get(i) for i in ids]
+        for receiver, job in zip(receivers, jobs, strict=True):
+            self.carrier.carry(sender, receiver, key, job)
 
     def _delivery(
         self, sub_id: int, deliver: RawDeliver, key: str, data: bytes
@@ -98,33 +134,43 @@ class MemoryBus:
 
         return job
 
-    def _add_subscriber(self, key_expr: str, deliver: RawDeliver) -> Callable[[], None]:
+    def _add_subscriber(
+        self, key_expr: str, deliver: RawDeliver, owner: str | None = None
+    ) -> Callable[[], None]:
         with self._lock:
             sub_id = next(self._ids)
             self._subscribers[sub_id] = (key_expr, deliver)
+            self._owners[sub_id] = owner
 
         def undeclare() -> None:
             with self._lock:
                 self._subscribers.pop(sub_id, None)
+                self._owners.pop(sub_id, None)
 
         return undeclare
 
-    def _token_change(self, key: str, alive: bool) -> None:
+    def _token_change(self, key: str, alive: bool, owner: str | None = None) -> None:
         with self._lock:
             targets = [(i, d) for i, (e, d) in self._watchers.items() if keys.matches(e, key)]
-        self._enqueue([self._liveliness(i, d, key, alive) for i, d in targets])
+        jobs = [self._liveliness(i, d, key, alive) for i, d in targets]
+        if self.carrier is not None:
+            self._carry(owner, [i for i, _ in targets], key, jobs)
+            return
+        self._enqueue(jobs)
 
-    def _add_token(self, key: str) -> Callable[[], None]:
+    def _add_token(self, key: str, owner: str | None = None) -> Callable[[], None]:
         with self._lock:
             token_id = next(self._ids)
             self._tokens[token_id] = key
-        self._token_change(key, True)
+            self._owners[token_id] = owner
+        self._token_change(key, True, owner)
 
         def undeclare() -> None:
             with self._lock:
                 gone = self._tokens.pop(token_id, None)
+                self._owners.pop(token_id, None)
             if gone is not None:
-                self._token_change(gone, False)
+                self._token_change(gone, False, owner)
 
         return undeclare
 
@@ -133,18 +179,29 @@ class MemoryBus:
             return sorted({k for k in self._tokens.values() if keys.matches(key_expr, k)})
 
     def _add_watcher(
-        self, key_expr: str, deliver: RawLiveliness, history: bool
+        self, key_expr: str, deliver: RawLiveliness, history: bool, owner: str | None = None
     ) -> Callable[[], None]:
         with self._lock:
             watch_id = next(self._ids)
             self._watchers[watch_id] = (key_expr, deliver)
-            present = sorted(k for k in self._tokens.values() if keys.matches(key_expr, k))
+            self._owners[watch_id] = owner
+            present = sorted(
+                (k, self._owners.get(i))
+                for i, k in self._tokens.items()
+                if keys.matches(key_expr, k)
+            )
         if history:
-            self._enqueue([self._liveliness(watch_id, deliver, k, True) for k in present])
+            jobs = [self._liveliness(watch_id, deliver, k, True) for k, _ in present]
+            if self.carrier is not None:
+                for (k, token_owner), job in zip(present, jobs, strict=True):
+                    self.carrier.carry(token_owner, owner, k, job)
+            else:
+                self._enqueue(jobs)
 
         def undeclare() -> None:
             with self._lock:
                 self._watchers.pop(watch_id, None)
+                self._owners.pop(watch_id, None)
 
         return undeclare
 
@@ -163,13 +220,13 @@ class MemoryTransport(TransportCore):
         pass
 
     def _put(self, key: str, data: bytes) -> None:
-        self.bus._publish(key, data)
+        self.bus._publish(key, data, self.node_id)
 
     def _subscribe(self, key_expr: str, deliver: RawDeliver) -> Callable[[], None]:
-        return self.bus._add_subscriber(key_expr, deliver)
+        return self.bus._add_subscriber(key_expr, deliver, self.node_id)
 
     def _declare_token(self, key: str) -> Callable[[], None]:
-        return self.bus._add_token(key)
+        return self.bus._add_token(key, self.node_id)
 
     def _alive(self, key_expr: str, timeout_s: float) -> list[str]:
         return self.bus._alive(key_expr)
@@ -177,4 +234,4 @@ class MemoryTransport(TransportCore):
     def _subscribe_liveliness(
         self, key_expr: str, deliver: RawLiveliness, history: bool
     ) -> Callable[[], None]:
-        return self.bus._add_watcher(key_expr, deliver, history)
+        return self.bus._add_watcher(key_expr, deliver, history, self.node_id)
