@@ -21,6 +21,7 @@ import pytest
 from onboard.daemon.config import (
     DaemonConfig,
     DaemonConfigError,
+    SwarmConfig,
     config_from_dict,
     load_config,
 )
@@ -92,6 +93,11 @@ rejections_per_key_s = 7
 max_future_s = 0.25
 max_age_s = 2.0
 max_rate_per_key_s = 50.0
+
+[swarm]
+members = ["epuck-07", "epuck-08", "epuck-09"]
+lease_s = 2.0
+heartbeat_s = 0.5
 """
 
 
@@ -201,6 +207,17 @@ def test_to_dict_gives_back_the_configuration_it_was_made_from(tmp_path):
 
 
 # --- refusals ----------------------------------------------------------------------------
+
+
+def test_a_heartbeat_slower_than_a_third_of_the_lease_is_refused_naming_both(tmp_path):
+    message = _refused(tmp_path / "onboard.toml", "[swarm]\nlease_s = 1.0\nheartbeat_s = 0.5\n")
+    assert "swarm.heartbeat_s" in message and "swarm.lease_s" in message
+
+
+def test_a_swarm_of_fewer_than_two_has_no_election():
+    assert SwarmConfig().peers_of("epuck-01") == ()
+    assert SwarmConfig(("epuck-01",)).peers_of("epuck-01") == ()
+    assert SwarmConfig(("epuck-02",)).peers_of("epuck-01") == ("epuck-01", "epuck-02")
 
 
 @pytest.mark.parametrize(

@@ -41,3 +41,31 @@ def test_the_demo_clears_its_way_and_leaves_a_recording_that_replays(run_process
     cmds = [m for m in read_messages(recordings[0]) if m.topic.endswith("/hw/cmd")]
     last = cmds[-1].payload["body"]
     assert (last["left_steps_s"], last["right_steps_s"]) == (0, 0)
+
+
+@pytest.mark.slow
+def test_three_robots_elect_one_leader_that_clears_and_every_recording_replays(
+    run_process, tmp_path
+):
+    """Three daemons on one obstruction: one election (one leader, one term), only the
+    leader pushes, the followers wait and then drive to the goal, and each daemon's
+    recording (its swarm messages and peers' liveliness included) replays identically."""
+    out = tmp_path / "demo"
+    argv = [sys.executable, "-m", "onboard", "demo", "--robots", "3", "--out", str(out)]
+    r = run_process([*argv, "--json"], timeout_s=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    doc = json.loads(r.stdout)
+    assert doc["cleared"] and doc["failed"] == []
+    per = doc["per_robot"]
+    assert all(p["at_goal"] for p in per.values())
+    pushers = [rid for rid, p in per.items() if p["pushes"] > 0]
+    assert len(pushers) == 1, per
+    leaders: set[tuple[str, int]] = set()
+    for rid, files in doc["files"].items():
+        recordings = [f for f in files if f.endswith(".mcap")]
+        for m in read_messages(recordings[0]):
+            if m.topic == "/decisions/swarm_leader":
+                leaders.add((m.payload["leader"], m.payload["term"]))
+        report = replay(recordings)
+        assert report.identical, (rid, report.first_difference)
+    assert leaders == {(pushers[0], 1)}

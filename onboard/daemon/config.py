@@ -63,6 +63,11 @@ wire.max_age_s         a message stamped this long ago is refused (5.0)
 wire.max_rate_per_key_s  messages a key may bring per second of the daemon's clock (the
                        world sends 20); beyond, they are refused undecoded, so that a
                        flood costs a counter; 0 = no limit (100.0)
+swarm.members          the robots that elect a leader for each obstruction, this one
+                       included; fewer than two: no election, the robot leads itself (``[]``)
+swarm.lease_s          the leader's lease, seconds of the daemon's clock; a new leader
+                       follows a lost one within two leases (1.0)
+swarm.heartbeat_s      the leader's heartbeat period, at most a third of the lease (0.2)
 =====================  ======================================================================
 """
 
@@ -90,6 +95,7 @@ __all__ = [
     "RecordingConfig",
     "RobotConfig",
     "StateConfig",
+    "SwarmConfig",
     "WireConfig",
     "WorldConfig",
     "ZenohSettings",
@@ -189,6 +195,18 @@ class WireConfig:
 
 
 @dataclass(frozen=True)
+class SwarmConfig:
+    members: tuple[str, ...] = ()
+    lease_s: float = 1.0
+    heartbeat_s: float = 0.2
+
+    def peers_of(self, robot_id: str) -> tuple[str, ...]:
+        """Every member, ``robot_id`` included, in id order; () when it leads alone."""
+        members = tuple(sorted(set(self.members) | {robot_id}))
+        return members if len(members) >= 2 else ()
+
+
+@dataclass(frozen=True)
 class DaemonConfig:
     """The whole configuration; :func:`load_config` makes one from a file and overrides."""
 
@@ -202,6 +220,7 @@ class DaemonConfig:
     execution: ExecutionConfig = field(default_factory=ExecutionConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
     wire: WireConfig = field(default_factory=WireConfig)
+    swarm: SwarmConfig = field(default_factory=SwarmConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """The configuration as TOML tables (what a recording keeps of the run)."""
@@ -278,6 +297,12 @@ _RULES: dict[str, tuple[Any, str]] = {
         lambda v: math.isfinite(v) and v >= 0,
         "a rate in messages per second, 0 for no limit",
     ),
+    "swarm.members": (
+        lambda v: len(v) <= 32 and all(_ID.fullmatch(m) for m in v),
+        f"at most 32 robot ids matching {ID_PATTERN}",
+    ),
+    "swarm.lease_s": (lambda v: math.isfinite(v) and 0.1 <= v <= 60, "0.1 to 60 seconds"),
+    "swarm.heartbeat_s": (lambda v: math.isfinite(v) and 0.01 <= v <= 30, "0.01 to 30 seconds"),
 }
 
 
@@ -365,6 +390,7 @@ _NESTED: dict[str, type] = {
     "ExecutionConfig": ExecutionConfig,
     "RecordingConfig": RecordingConfig,
     "WireConfig": WireConfig,
+    "SwarmConfig": SwarmConfig,
 }
 
 
@@ -418,10 +444,23 @@ def load_config(
         _apply_override(doc, text)
     if path is not None and overrides:
         source = f"{source} with --set"
-    return _build(DaemonConfig, doc, "", source)
+    return _checked(_build(DaemonConfig, doc, "", source), source)
 
 
 def config_from_dict(doc: Any, *, source: str) -> DaemonConfig:
     """The configuration of tables already read (a recording's ``/daemon/config``),
     checked by the same rules as a file; errors name ``source``."""
-    return _build(DaemonConfig, doc, "", source)
+    return _checked(_build(DaemonConfig, doc, "", source), source)
+
+
+def _checked(config: DaemonConfig, source: str) -> DaemonConfig:
+    """The rules that join two fields."""
+    s = config.swarm
+    if not s.heartbeat_s <= s.lease_s / 3:
+        raise DaemonConfigError(
+            f"swarm.heartbeat_s = {s.heartbeat_s:g}: must be at most a third of swarm.lease_s "
+            f"({s.lease_s:g})",
+            subject=source,
+            hint="a follower must hear a few heartbeats within a lease",
+        )
+    return config

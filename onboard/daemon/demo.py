@@ -73,17 +73,31 @@ def _toml_str(text: str) -> str:
 
 
 def _write_config(
-    out: Path, rid: str, scenario: str, ports: tuple[int, int], budget_s: float
+    out: Path,
+    rid: str,
+    scenario: str,
+    ports: tuple[int, ...],
+    budget_s: float,
+    *,
+    listen: int | None = None,
+    members: tuple[str, ...] = (),
 ) -> Path:
+    """One daemon's configuration. Peers with scouting off route nothing for each other:
+    in a swarm every daemon listens on its own port and connects to those before it."""
     state = out / "state" / rid
     path = out / f"{rid}.toml"
+    zenoh = f"connect = {json.dumps([f'tcp/127.0.0.1:{p}' for p in ports])}\n"
+    if listen is not None:
+        zenoh += f"listen = {json.dumps([f'tcp/127.0.0.1:{listen}'])}\n"
+    swarm = f"\n[swarm]\nmembers = {json.dumps(list(members))}\n" if members else ""
     path.write_text(
         "# written by onboard demo\n"
         f"[robot]\nid = {_toml_str(rid)}\n\n"
         f"[state]\ndir = {_toml_str(str(state))}\n\n"
         f"[world]\nscenario = {_toml_str(scenario)}\n\n"
-        f"[zenoh]\nconnect = {json.dumps([f'tcp/127.0.0.1:{p}' for p in ports])}\n\n"
+        f"[zenoh]\n{zenoh}\n"
         f"[planning]\nbudget_s = {budget_s!r}\n"
+        f"{swarm}"
     )
     return path
 
@@ -201,8 +215,13 @@ def run_demo(
         monitor.subscribe(keys.all_robots(keys.Topic.STATUS), on_status)
         if not sim_alive.wait(_START_TIMEOUT_S):
             raise OnboardError("the emulated world did not come up", subject="sim-hw serve")
-        for rid in ids:
-            cfg = _write_config(out_dir, rid, scenario, (port, monitor_port), budget_s)
+        swarm = len(ids) > 1
+        peer_ports = [free_loopback_port() for _ in ids] if swarm else []
+        for i, rid in enumerate(ids):
+            cfg = _write_config(
+                out_dir, rid, scenario, (port, monitor_port, *peer_ports[:i]), budget_s,
+                listen=peer_ports[i] if swarm else None, members=tuple(ids) if swarm else (),
+            )  # fmt: skip
             argv = [sys.executable, "-m", "onboard", "run", "--config", str(cfg)]
             proc = subprocess.Popen(
                 argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env
@@ -221,7 +240,7 @@ def run_demo(
         result.wall_s = round(time.monotonic() - t0, 2)
         for rid in ids:
             st = statuses.get(rid)
-            ok = st is not None and st.state is DaemonState.CLEARED and st.at_goal
+            ok = st is not None and _arrived(st)
             result.per_robot[rid] = {
                 "state": st.state.value if st else None,
                 "detail": st.detail if st else "no status heard",
@@ -256,10 +275,16 @@ def run_demo(
     return result
 
 
+def _arrived(st: DaemonStatus) -> bool:
+    """At the goal with the way open: after clearing it, or (a follower in a swarm, or a
+    world with nothing in the way) without having had to."""
+    return st.at_goal and st.state in (DaemonState.CLEARED, DaemonState.IDLE)
+
+
 def _finished(st: DaemonStatus | None) -> bool:
     if st is None:
         return False
-    return st.state is DaemonState.FAILED or (st.state is DaemonState.CLEARED and st.at_goal)
+    return st.state is DaemonState.FAILED or _arrived(st)
 
 
 def _stop(children: list[tuple[str, subprocess.Popen[bytes], _Pipe]]) -> dict[str, Any] | None:

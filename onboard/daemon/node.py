@@ -32,6 +32,16 @@ time):
    leaves the way blocked is replanned; with no replans left, or no plan at all, the
    daemon **fails** (wheels stopped; it keeps publishing its status).
 
+**Leadership** (``swarm.members`` of two robots or more; :mod:`onboard.swarm.leadership`):
+a blocked robot reports its obstruction — named by the ids of the objects its map holds,
+so robots behind the same objects name it alike — and every member bids its recall
+quality q for the reported map (its experience memory's best similarity, 0 without
+one). Only the elected leader, while it holds its lease, plans and pushes; the others
+wait with their wheels stopped until the leader closes the obstruction, then judge
+their own way again. A leader that loses its lease stops pushing and is blocked again.
+The protocol's messages are inputs like any other (recorded, replayed); its state is
+persisted through ``save_swarm`` before any vote is sent.
+
 Messages are checked here for what only the daemon can judge (the transport checked
 their form): stamps too far ahead of or behind its clock, a pose or map of another
 robot, a map object whose model the robot does not know, a clock that jumps ahead.
@@ -81,6 +91,7 @@ from onboard.obstruction.plan import describe_push
 from onboard.obstruction.session import PlanningSession, PlanRequest, PlanResult
 from onboard.obstruction.utility import UtilityEvaluator
 from onboard.obstruction.world import ObstructionScene, PlacedObject
+from onboard.swarm.leadership import Leadership, LeadershipConfig, Obstruction, Persisted
 
 __all__ = ["DaemonLogic", "Outputs", "PlanBudget"]
 
@@ -143,6 +154,8 @@ class DaemonLogic:
         save_memory: Callable[[ExperienceMemory], tuple[str, ...]] | None = None,
         budget_of: Callable[[int], PlanBudget] | None = None,
         on_time: Callable[[int], None] | None = None,
+        save_swarm: Callable[[Persisted], None] | None = None,
+        restored_swarm: Persisted | None = None,
     ) -> None:
         self.config = config
         self._on_time = on_time or (lambda t_ns: None)
@@ -183,6 +196,11 @@ class DaemonLogic:
         self.plans = 0
         self.pushes = 0
         self.replans = 0
+        self.members = config.swarm.peers_of(self.robot_id)
+        self.leadership: Leadership | None = None  # made at the first time it is told
+        self._save_swarm = save_swarm
+        self._restored_swarm = restored_swarm
+        self._obstruction: str | None = None  # the obstruction this robot is blocked by
 
     # -- inputs ---------------------------------------------------------------------------
     def on_message(self, key: str, envelope: Envelope, received_ns: int) -> None:
@@ -202,6 +220,10 @@ class DaemonLogic:
                 return
         t = received_ns if now is None else now
         parsed = keys.parse(key)
+        if type(body) in keys.SWARM_TOPICS:
+            if self.members:
+                self._swarm(t).on_message(key, envelope, t)
+            return
         if parsed.robot_id != self.robot_id:
             self.out.reject(key, t, OtherRobotError(key, f"not for {self.robot_id}"))
             return
@@ -214,6 +236,103 @@ class DaemonLogic:
         if self.config.clock.source == "system" and now is None:
             self.now_ns = received_ns
             self._on_time(received_ns)
+
+    def on_liveliness(self, key: str, alive: bool, received_ns: int) -> None:
+        """A robot's liveliness token appeared or went (``onboard/<id>/alive``)."""
+        if not self.members:
+            return
+        robot = keys.parse(key).robot_id
+        if robot is not None:
+            t = received_ns if self.now_ns is None else self.now_ns
+            self._swarm(t).on_liveliness(robot, alive, t)
+
+    def _swarm(self, now_ns: int) -> Leadership:
+        if self.leadership is None:
+            s = self.config.swarm
+            config = LeadershipConfig.for_lease(
+                self.robot_id, self.members, s.lease_s, heartbeat_s=s.heartbeat_s
+            )
+            self.leadership = Leadership(
+                config, _SwarmOutputs(self), self._bid_for, now_ns=now_ns,
+                restored=self._restored_swarm,
+            )  # fmt: skip
+        return self.leadership
+
+    def _bid_for(self, obstruction: Obstruction) -> float:
+        """This robot's q for a reported obstruction: its memory's best similarity to
+        the reported map (its own map when the report carried none); 0 without memory."""
+        if self.memory is None or len(self.memory) == 0:
+            return 0.0
+        placed = [
+            PlacedObject(self.models[o.catalogue_id], o.position_m, o.orientation_xyzw)
+            for o in obstruction.objects
+            if o.catalogue_id in self.models
+        ] or self.fused_objects()
+        if not placed:
+            return 0.0
+        scene = ObstructionScene(
+            obstruction.obstruction_id, self.template.arena, tuple(placed), (self.hw.pose(),)
+        )
+        q = self.session.recall(scene, self.memory, min_recall_q=0.0).q
+        return min(1.0, max(0.0, float(q)))
+
+    def _obstruction_id(self) -> str:
+        """The obstruction's name: the ids of the objects the map holds, so that robots
+        behind the same objects name it alike; ``-2``, ``-3``... once one is closed."""
+        import hashlib
+
+        ids = ",".join(sorted(e.object_id for e in self.tracker.estimates(self.now_s)))
+        base = "obs-" + hashlib.sha256(ids.encode()).hexdigest()[:12]
+        closed = set(self.leadership.closed) if self.leadership is not None else set()
+        n = 1
+        oid = base
+        while oid in closed:
+            n += 1
+            oid = f"{base}-{n}"
+        return oid
+
+    def _mapped(self) -> tuple[MappedObject, ...]:
+        return tuple(
+            MappedObject(e.object_id, e.catalogue_id, e.position_m, e.orientation_xyzw,
+                         e.covariance)
+            for e in self.tracker.estimates(self.now_s)
+        )  # fmt: skip
+
+    def _blocked_in_swarm(self) -> None:
+        """Blocked, in a swarm: report, and plan only as the leader with its lease."""
+        sw = self._swarm(self._t())
+        now = self._t()
+        oid = self._obstruction
+        if oid is not None and oid in sw.closed:
+            self._obstruction = None
+            self._utility = u = self._way_utility()
+            if u >= 1.0:
+                self._set_state(
+                    DaemonState.CLEARED if self.pushes else DaemonState.IDLE,
+                    f"the way is open (utility {u:.2f}) after {oid} was closed",
+                )
+                return
+            oid = None
+        if oid is None:
+            oid = self._obstruction = self._obstruction_id()
+            sw.report(oid, self._mapped(), now)
+        if sw.holds_lease(oid, now):
+            self._start_plan()
+            return
+        self.hw.set_wheel_speeds(0, 0)
+        view = sw.view(oid)
+        leader = view.leader if view is not None else None
+        detail = f"{oid}: following {leader}" if leader else f"{oid}: electing a leader"
+        if detail != self.detail:
+            self.detail = detail
+            self._maybe_status(force=True)
+
+    def _leads(self) -> bool:
+        """Whether this robot may act on its obstruction: always alone; in a swarm, only
+        as its leader holding the lease."""
+        if not self.members or self._obstruction is None:
+            return True
+        return self._swarm(self._t()).holds_lease(self._obstruction, self._t())
 
     def on_tick(self, now_ns: int) -> None:
         """A control tick on the system clock (on sim time, ``sim/clock`` ticks)."""
@@ -265,15 +384,33 @@ class DaemonLogic:
         elif s is DaemonState.IDLE:
             self._drive_to_goal()
         elif s is DaemonState.BLOCKED:
-            self._start_plan()
+            if self.members:
+                self._blocked_in_swarm()
+            else:
+                self._start_plan()
         elif s is DaemonState.EXECUTING:
-            self._execute()
+            if self._leads():
+                self._execute()
+            else:
+                self._lost_lease()
         elif s is DaemonState.CLEARED:
             self._drive_to_goal()
         elif s is DaemonState.FAILED:
             self.hw.set_wheel_speeds(0, 0)
+        if self.leadership is not None:
+            self.leadership.on_tick(self._t())
         self.out.publish(keys.hw_cmd(self.robot_id), self.hw.command())
         self._maybe_status()
+
+    def _lost_lease(self) -> None:
+        if self._executor is not None:
+            self._executor.stop()
+        self.hw.set_wheel_speeds(0, 0)
+        self._plan = None
+        self._executor = None
+        self._settle_until_ns = None
+        self.out.decide("lease_lost", self._t(), {"obstruction": self._obstruction})
+        self._set_state(DaemonState.BLOCKED, f"{self._obstruction}: the lease was lost")
 
     # -- judging the way ------------------------------------------------------------------
     def fused_objects(self) -> list[PlacedObject]:
@@ -526,6 +663,9 @@ class DaemonLogic:
                 if remembered and self._save_memory is not None:
                     remembered = list(self._save_memory(self.memory))
         self._cleared_scene = None
+        if self.leadership is not None and self._obstruction is not None:
+            self.leadership.close(self._obstruction, self._t())
+        self._obstruction = None
         self.out.decide(
             "cleared",
             self._t(),
@@ -691,6 +831,26 @@ class DaemonLogic:
         self.detail = "stopping"
         self.out.publish(keys.hw_cmd(self.robot_id), self.hw.command())
         self.out.publish(keys.status(self.robot_id), self.status())
+
+
+class _SwarmOutputs:
+    """The leadership machine's effects: the logic's own outputs, and its state saved."""
+
+    def __init__(self, logic: DaemonLogic) -> None:
+        self.logic = logic
+
+    def publish(self, key: str, body: Any) -> None:
+        self.logic.out.publish(key, body)
+
+    def decide(self, kind: str, t_ns: int, doc: dict[str, Any]) -> None:
+        self.logic.out.decide(kind, t_ns, doc)
+
+    def reject(self, key: str, t_ns: int, error: RefusedError) -> None:
+        self.logic.out.reject(key, t_ns, error)
+
+    def persist(self, state: Persisted) -> None:
+        if self.logic._save_swarm is not None:
+            self.logic._save_swarm(state)
 
 
 def _state_doc(state: ImaginedState) -> dict[str, Any]:

@@ -46,6 +46,7 @@ VOLATILE_KEYS = frozenset(
 )
 _CONFIG = "/daemon/config"
 _TICK = "/daemon/tick"
+_LIVELINESS = "/daemon/liveliness"
 _DECISIONS = "/decisions/"
 
 
@@ -157,6 +158,16 @@ def replay(files: Sequence[str | Path], *, models_dir: str | Path | None = None)
             return PlanBudget(None, 1)
         return PlanBudget(None, max(1, int(iterations[k])))
 
+    restored = None
+    if isinstance(start.get("swarm_state"), dict):
+        from onboard.swarm.leadership import Persisted
+
+        try:
+            restored = Persisted.from_dict(start["swarm_state"])
+        except OnboardError as exc:
+            raise ReplayError(
+                f"the recorded leadership state: {exc.what}", subject=str(paths[0])
+            ) from None
     out = _Collect()
     logic = DaemonLogic(
         config,
@@ -167,6 +178,7 @@ def replay(files: Sequence[str | Path], *, models_dir: str | Path | None = None)
         memory=memory,
         save_memory=None,
         budget_of=budget_of,
+        restored_swarm=restored,
     )
     report = ReplayReport([str(p) for p in paths], config.robot.id)
     report.truncated = not all(read_info(p, allow_truncated=True).complete for p in paths)
@@ -174,6 +186,10 @@ def replay(files: Sequence[str | Path], *, models_dir: str | Path | None = None)
         report.inputs += 1
         if m.topic == _TICK:
             logic.on_tick(int(m.payload["now_ns"]))
+            continue
+        if m.topic == _LIVELINESS:
+            p = m.payload
+            logic.on_liveliness(str(p["key"]), bool(p["alive"]), int(p["received_ns"]))
             continue
         key = m.channel_metadata.get("key") or m.topic[len("/in/") :]
         logic.on_message(key, decode(m.data), m.log_time_ns)
@@ -209,7 +225,7 @@ def replay(files: Sequence[str | Path], *, models_dir: str | Path | None = None)
 
 def _inputs(messages: Iterable[Any]) -> Iterable[Any]:
     for m in messages:
-        if m.topic == _TICK or (
+        if m.topic in (_TICK, _LIVELINESS) or (
             m.topic.startswith("/in/") and m.channel_metadata.get("outcome") == "accepted"
         ):
             yield m

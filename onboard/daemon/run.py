@@ -33,6 +33,7 @@ from __future__ import annotations
 import collections
 import json
 import logging
+import os
 import signal
 import sys
 import threading
@@ -56,15 +57,26 @@ from onboard.obstruction.session import PlanningSession
 from onboard.obstruction.world import ObstructionScene
 from onboard.recording.foxglove import FoxgloveChannels, LogLevel
 from onboard.recording.rotating import RotatingRecorder
-from onboard.transport.base import Received, Rejected, Transport
+from onboard.swarm.leadership import Persisted
+from onboard.transport.base import LivelinessEvent, Received, Rejected, Transport
 from onboard.transport.recorded import RecordedTransport
 
-__all__ = ["CONFIG_TOPIC", "DECISION_PREFIX", "MAX_QUEUE", "TICK_TOPIC", "Daemon", "decision_topic"]
+__all__ = [
+    "CONFIG_TOPIC",
+    "DECISION_PREFIX",
+    "LIVELINESS_IN_TOPIC",
+    "MAX_QUEUE",
+    "TICK_TOPIC",
+    "Daemon",
+    "decision_topic",
+]
 
 _log = logging.getLogger(__name__)
 
 CONFIG_TOPIC = "/daemon/config"
 TICK_TOPIC = "/daemon/tick"
+LIVELINESS_IN_TOPIC = "/daemon/liveliness"  # peers' tokens, in the order they were acted on
+SWARM_STATE_FILE = "swarm.json"
 DECISION_PREFIX = "/decisions/"
 MAX_QUEUE = 4096
 _FLUSH_PERIOD_S = 1.0
@@ -84,6 +96,17 @@ _TICK_SCHEMA = {
     "type": "object",
     "properties": {"now_ns": {"type": "integer", "minimum": 0}},
     "required": ["now_ns"],
+}
+_LIVELINESS_SCHEMA = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "onboard.LivelinessInput",
+    "type": "object",
+    "properties": {
+        "key": {"type": "string"},
+        "alive": {"type": "boolean"},
+        "received_ns": {"type": "integer", "minimum": 0},
+    },
+    "required": ["key", "alive", "received_ns"],
 }
 RUN_FORMAT_VERSION = 1
 
@@ -158,7 +181,7 @@ class Daemon:
         self.recorded: RecordedTransport | None = None
         self.recorder: RotatingRecorder | None = None
         self.logic: DaemonLogic | None = None
-        self._queue: collections.deque[Received] = collections.deque()
+        self._queue: collections.deque[Received | LivelinessEvent] = collections.deque()
         self._wake = threading.Condition()
         self._stop = threading.Event()
         self.refused = 0
@@ -170,6 +193,7 @@ class Daemon:
         self.current: Received | None = None  # the message being processed
         self._last_scene_ns: int | None = None
         self._memory_path: Path | None = None
+        self._swarm_restored: Persisted | None = None
 
     # -- start ---------------------------------------------------------------------------
     def start(self) -> None:
@@ -188,6 +212,7 @@ class Daemon:
         spec = epuck_spec(cfg.robot.variant)
         session = PlanningSession(model, clock=SystemClock())
         memory = self._load_memory(session, model)
+        self._swarm_restored = self._load_swarm() if cfg.swarm.peers_of(cfg.robot.id) else None
         self.recorder = self._open_recorder() if cfg.recording.enabled else None
         inner = self._inner if self._inner is not None else self._zenoh()
         if self.recorder is not None:
@@ -207,6 +232,8 @@ class Daemon:
             memory=memory,
             save_memory=self._save_memory if cfg.planning.remember else None,
             on_time=self._clock_moved,
+            save_swarm=self._save_swarm,
+            restored_swarm=self._swarm_restored,
         )
         self.transport.open()
         rid = cfg.robot.id
@@ -215,6 +242,13 @@ class Daemon:
             subscribe(key)
         if cfg.clock.source == "sim":
             subscribe(keys.SIM_CLOCK)
+        if self.logic.members:
+            subscribe(keys.all_swarm())
+            self._handles.append(
+                self.transport.subscribe_liveliness(
+                    keys.all_robots(keys.Topic.ALIVE), self._enqueue, history=True
+                )
+            )
         self._handles.append(self.transport.declare_token(keys.alive(rid)))
         self.ready_s = time.monotonic() - t0
         self.notifier.ready(f"{rid}: starting, waiting for the map")
@@ -292,6 +326,32 @@ class Daemon:
             ) from None
         return memory
 
+    def _load_swarm(self) -> Persisted | None:
+        """The leadership state the previous run persisted (None on a first start)."""
+        path = self.config.state_dir / SWARM_STATE_FILE
+        if not path.exists():
+            return None
+        try:
+            return Persisted.from_dict(json.loads(path.read_text()))
+        except (OSError, ValueError, OnboardError) as exc:
+            raise DaemonConfigError(
+                f"the persisted leadership state cannot be read ({exc})",
+                subject=str(path),
+                hint="it is written by the daemon; remove it only if the robot has been "
+                "down for longer than a lease (it may have voted)",
+            ) from None
+
+    def _save_swarm(self, state: Persisted) -> None:
+        """Persist the leadership state (atomically) before a vote is sent."""
+        path = self.config.state_dir / SWARM_STATE_FILE
+        tmp = path.with_suffix(".json.tmp")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "w") as f:
+            json.dump(state.to_dict(), f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+
     def _save_memory(self, memory: ExperienceMemory) -> tuple[str, ...]:
         assert self._memory_path is not None
         return memory.save_merged(self._memory_path)
@@ -328,17 +388,23 @@ class Daemon:
                 "manifest_sha256": model.fingerprint,
             },
         }
+        if self._swarm_restored is not None:
+            doc["swarm_state"] = self._swarm_restored.to_dict()
         rec.write(CONFIG_TOPIC, self.clock.now_ns(), doc)
+        if self.config.swarm.peers_of(self.config.robot.id):
+            rec.channel(
+                LIVELINESS_IN_TOPIC, "onboard.LivelinessInput", _LIVELINESS_SCHEMA, encoding="json"
+            )
         if self.config.clock.source == "system":
             rec.channel(TICK_TOPIC, "onboard.ControlTick", _TICK_SCHEMA, encoding="json")
         rec.flush(close_chunk=True)  # a run killed at once still says what it started from
 
     # -- receiving -------------------------------------------------------------------------
-    def _enqueue(self, msg: Received) -> None:
+    def _enqueue(self, msg: Received | LivelinessEvent) -> None:
         with self._wake:
             if len(self._queue) >= MAX_QUEUE:
                 self.dropped += 1
-                if self.recorded is not None:
+                if self.recorded is not None and isinstance(msg, Received):
                     err = OverloadError(msg.key, "the input queue is full")
                     self.recorded.record_rejection(
                         Rejected(msg.key, msg.data, msg.received_ns, err)
@@ -395,9 +461,15 @@ class Daemon:
         if isinstance(self.clock, SimClock):
             self.clock.observe_ns(now_ns)
 
-    def _process(self, msg: Received) -> None:
+    def _process(self, msg: Received | LivelinessEvent) -> None:
         logic = self.logic
         assert logic is not None
+        if isinstance(msg, LivelinessEvent):
+            if self.recorder is not None:
+                doc = {"key": msg.key, "alive": msg.alive, "received_ns": msg.received_ns}
+                self.recorder.write(LIVELINESS_IN_TOPIC, msg.received_ns, doc)
+            logic.on_liveliness(msg.key, msg.alive, msg.received_ns)
+            return
         if self.recorded is not None:
             self.recorded.record_accepted(msg)
         before = logic.state
