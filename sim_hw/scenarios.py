@@ -42,6 +42,27 @@ e-puck starting 1 cm from its face and driving at full speed for 5 s presses on 
 with 1.39 N (mean contact normal force over the last 4 s; the wheels slip) and moves
 it 0.06 mm; two e-pucks side by side press with 2.96 N and move it 0.16 mm. One e-puck
 therefore moves objects up to ≈ 0.28 kg; every other object here weighs ≤ 0.12 kg.
+
+**Cooperative scenarios** (:data:`COOPERATIVE_SCENARIOS`, apart from the suite: they are
+not in :data:`SCENARIOS`, the exported suite or its benchmark, since one robot cannot
+clear them; :func:`scenario` finds them by name too). Each needs robots pushing one
+object side by side (:mod:`onboard.obstruction.imagination`, joint pushes), and
+guarantees what the suite's scenarios do, except that its
+:data:`COOPERATIVE_REFERENCE_PUSHES` are steps of several e-pucks driving at once
+(:func:`replay_joint_pushes`), and that the pushes of one robot on its heavy object move
+it less than 2 cm:
+
+* ``cooperative-box``: a box of 10 × 25 × 12 cm, 0.60 kg, in the mouth of the corridor
+  (2.5 cm free on either side), where the corridor opens into a room 0.50 m wide. The
+  way is open once the box is pushed about 14 cm into the room. Pushed for 2 s in the
+  imagination it moves 0.1–2 mm under one e-puck (off centre it turns a little against
+  the walls and creeps: 1.5 cm in 12 pushes), 6 mm under two side by side, 18 cm under
+  three; in the emulated world for 3 s, 0.2 mm, 1.4 cm and 27 cm (``python -m
+  sim_hw.cooperative measure``). It takes all three robots, in one joint push. (In this
+  corridor no mass of box gives a scene that two e-pucks clear and one does not: one
+  walks a box of up to ≈ 0.44 kg out by pushing its ends in turn, 3–4 cm a push at
+  0.40 kg, and two push a box of 0.45–0.55 kg 1–10 cm a push depending on how it lies,
+  which the planner exploits and the emulated world does not reproduce.)
 """
 
 from __future__ import annotations
@@ -73,6 +94,8 @@ from onboard.obstruction.utility import UtilityEvaluator, WidestPath
 from onboard.obstruction.world import ObstructionScene, PlacedObject, resting_pose
 
 __all__ = [
+    "COOPERATIVE_REFERENCE_PUSHES",
+    "COOPERATIVE_SCENARIOS",
     "CORRIDOR_LENGTH_M",
     "CORRIDOR_WIDTH_M",
     "MIRRORS",
@@ -80,10 +103,12 @@ __all__ = [
     "SCENARIOS",
     "Push",
     "ReplayOutput",
+    "cooperative_scenario_names",
     "describe",
     "draw_scenario",
     "initial_utility",
     "layout_problems",
+    "replay_joint_pushes",
     "replay_pushes",
     "scenario",
     "scenario_names",
@@ -302,21 +327,68 @@ MIRRORS: dict[str, str] = {"lookalike": "two-boxes"}
 """Transfer cases: scenario → the scenario whose objects it replaces by lookalikes."""
 
 
+# ----------------------------------------------------------------- cooperative scenarios
+
+_ROOM_WIDTH_M = 0.50
+
+
+def _corridor_into_room() -> Arena:
+    """The suite's corridor (1.2 m long, 0.30 m wide, robots' start and goal regions as
+    there) for x < 0, opening at x = 0 into a room :data:`_ROOM_WIDTH_M` wide."""
+    half_l, half_w, half_a = CORRIDOR_LENGTH_M / 2, CORRIDOR_WIDTH_M / 2, _ROOM_WIDTH_M / 2
+    walls = (
+        ((-half_l, half_w), (0.0, half_w), (0.0, half_a), (-half_l, half_a)),
+        ((-half_l, -half_a), (0.0, -half_a), (0.0, -half_w), (-half_l, -half_w)),
+    )
+    return Arena(
+        bounds=(-half_l, half_l, -half_a, half_a),
+        start=(-half_l, -half_l + _END_ZONE_M, -half_w, half_w),
+        goal=(half_l - _END_ZONE_M, half_l, -half_a, half_a),
+        walls=walls,
+    )
+
+
+def _cooperative_box() -> ObstructionScene:
+    return ObstructionScene(
+        "cooperative-box",
+        _corridor_into_room(),
+        (_place(_box("box-coop", 0.10, 0.25, 0.12), -0.02, 0.0),),
+        _ROBOTS,
+        "a box (10 x 25 x 12 cm, 0.60 kg) in the mouth of the corridor, 2.5 cm free on "
+        "either side, where it opens into a room 0.50 m wide: neither one e-puck nor two "
+        "side by side move it far, three push it into the room",
+    )
+
+
+COOPERATIVE_SCENARIOS: dict[str, Callable[[], ObstructionScene]] = {
+    "cooperative-box": _cooperative_box,
+}
+"""Scenarios that need robots pushing together (module docstring); not in the suite."""
+
+
+def cooperative_scenario_names() -> list[str]:
+    """The cooperative scenarios' names."""
+    return list(COOPERATIVE_SCENARIOS)
+
+
 def scenario_names() -> list[str]:
     """The scenario names, easiest first."""
     return list(SCENARIOS)
 
 
 def scenario(name: str) -> ObstructionScene:
-    """The scene of scenario ``name``; ConfigError naming the valid ones otherwise."""
-    try:
-        build = SCENARIOS[name]
-    except (KeyError, TypeError):
+    """The scene of scenario ``name`` (of the suite or a cooperative one); ConfigError
+    naming the valid ones otherwise."""
+    build = None
+    if isinstance(name, str):
+        build = SCENARIOS.get(name) or COOPERATIVE_SCENARIOS.get(name)
+    if build is None:
         raise ConfigError(
             f"unknown scenario {name!r}",
             subject="scenario",
-            hint=f"valid scenarios: {', '.join(SCENARIOS)}",
-        ) from None
+            hint=f"valid scenarios: {', '.join(SCENARIOS)}; cooperative: "
+            f"{', '.join(COOPERATIVE_SCENARIOS)}",
+        )
     return build()
 
 
@@ -438,6 +510,16 @@ REFERENCE_PUSHES: dict[str, tuple[Push, ...]] = {
 replays each). Not the only one, and not necessarily the shortest."""
 
 
+COOPERATIVE_REFERENCE_PUSHES: dict[str, tuple[tuple[Push, ...], ...]] = {
+    # Three e-pucks side by side (75 mm apart) 1 cm behind the box, for 2 s.
+    "cooperative-box": (
+        (Push(-0.115, -0.075, 2.0), Push(-0.115, 0.0, 2.0), Push(-0.115, 0.075, 2.0)),
+    ),
+}
+"""Per cooperative scenario, steps of pushes that open it: the pushes of a step are made
+at once, one e-puck each (:func:`replay_joint_pushes`)."""
+
+
 @dataclass(frozen=True)
 class ReplayOutput:
     """What a push sequence did, push by push."""
@@ -513,9 +595,76 @@ def replay_pushes(
     return ReplayOutput(tuple(scores), tuple(reach), tuple(clear), moved, now)
 
 
+def replay_joint_pushes(
+    scene: ObstructionScene,
+    steps: Sequence[Sequence[Push]],
+    *,
+    robot: EPuckSpec = EPUCK1,
+    settle_s: float = _SETTLE_S,
+) -> ReplayOutput:
+    """Play ``steps`` on ``scene`` in PyBullet, each step's pushes at once: one e-puck
+    per push, all driving at full speed, each for its push's duration; then the world
+    settles for ``settle_s`` and the robots are removed, as :func:`replay_pushes` does
+    for one. ``reachable`` and ``clearance_m`` are per step: every approach point
+    reachable from a start pose, the smallest gap between a robot placed and an object
+    (or another robot of the step)."""
+    import pybullet as p
+
+    from onboard.epuck import build_epuck, drive
+    from onboard.obstruction.world import build_scene
+    from onboard.physics import PhysicsWorld
+
+    ev = UtilityEvaluator(scene.arena, robot.width_m)
+    starts = [(r.x_m, r.y_m) for r in scene.robots]
+    with PhysicsWorld() as world:
+        c = world.client_id
+        built = build_scene(world, scene, robot=robot, with_robots=False)
+
+        def current() -> ObstructionScene:
+            objs = []
+            for o, body in zip(scene.objects, built.object_ids, strict=True):
+                pos, q = p.getBasePositionAndOrientation(body, physicsClientId=c)
+                objs.append(PlacedObject(o.spec, tuple(pos), tuple(q)))
+            return scene.with_objects(objs)
+
+        now = current()
+        scores = [ev.widest_path(now.footprints(), with_path=False).score]
+        reach, clear = [], []
+        for step in steps:
+            prints = now.footprints()
+            reach.append(
+                all(any(ev.reachable(prints, s, (q.x_m, q.y_m)) for s in starts) for q in step)
+            )
+            discs = [_disc(robot.body_radius_m) + np.array([q.x_m, q.y_m]) for q in step]
+            gaps = [_separation_m(d, f) for d in discs for f in prints]
+            gaps += [_separation_m(a, b) for i, a in enumerate(discs) for b in discs[i + 1 :]]
+            clear.append(min(gaps, default=math.inf))
+            bots = [build_epuck(c, robot, (q.x_m, q.y_m), q.yaw_rad) for q in step]
+            steps_left = [world.steps_for(q.duration_s) for q in step]
+            for bot in bots:
+                drive(bot, robot.max_wheel_rad_s, robot.max_wheel_rad_s)
+            done = 0
+            for n in sorted(set(steps_left)):
+                world.step(n - done)
+                done = n
+                for bot, k in zip(bots, steps_left, strict=True):
+                    if k == n:
+                        drive(bot, 0.0, 0.0)
+            world.step(world.steps_for(settle_s))
+            for bot in bots:
+                p.removeBody(bot.body_id, physicsClientId=c)
+            now = current()
+            scores.append(ev.widest_path(now.footprints(), with_path=False).score)
+    moved = tuple(
+        float(math.hypot(a.position_m[0] - b.position_m[0], a.position_m[1] - b.position_m[1]))
+        for a, b in zip(scene.objects, now.objects, strict=True)
+    )
+    return ReplayOutput(tuple(scores), tuple(reach), tuple(clear), moved, now)
+
+
 def describe(scene: ObstructionScene) -> dict[str, Any]:
     """A JSON-ready summary of a scenario (what ``sim-hw scenarios --json`` prints)."""
-    return {
+    doc = {
         "name": scene.name,
         "description": scene.description,
         "objects": [o.spec.object_id for o in scene.objects],
@@ -525,6 +674,11 @@ def describe(scene: ObstructionScene) -> dict[str, Any]:
         "mirrors": MIRRORS.get(scene.name),
         "scene": scene.to_dict(),
     }
+    if scene.name in COOPERATIVE_REFERENCE_PUSHES:  # steps of pushes made at once
+        doc["joint_reference_pushes"] = [
+            [q.to_dict() for q in step] for step in COOPERATIVE_REFERENCE_PUSHES[scene.name]
+        ]
+    return doc
 
 
 def draw_scenario(scene: ObstructionScene, path: str | os.PathLike[str]) -> str:
@@ -546,7 +700,10 @@ def draw_scenario(scene: ObstructionScene, path: str | os.PathLike[str]) -> str:
         r = EPUCK1.body_radius_m
         for pose in scene.robots:
             ax.add_patch(Circle((pose.x_m, pose.y_m), r, fc="tab:green", ec="black", lw=0.6))
-        for k, q in enumerate(REFERENCE_PUSHES.get(scene.name, ()), start=1):
+        steps = [(q,) for q in REFERENCE_PUSHES.get(scene.name, ())]
+        steps += COOPERATIVE_REFERENCE_PUSHES.get(scene.name, ())
+        numbered = [(k, q) for k, step in enumerate(steps, start=1) for q in step]
+        for k, q in numbered:
             ax.add_patch(Circle((q.x_m, q.y_m), r, fill=False, ec="tab:purple", ls="--"))
             reach = min(EPUCK1.max_speed_m_s * q.duration_s, 0.15)
             ax.annotate(

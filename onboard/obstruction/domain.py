@@ -17,7 +17,24 @@ Implements :class:`onboard.planning.domain.Domain` over the imagination
   not in the key: it only changes what the next approach costs, which TTS's resource
   comparison already weighs.
 
-Budgets are metres (``budget_m``, default 3 m: about 25 s of driving at full speed).
+**Teams** (an imagination of n ≥ 2 robots, :mod:`onboard.obstruction.imagination`):
+
+* **actions**: the one-robot grid as above (each push made by the robot the
+  imagination assigns), then joint pushes by k = 2..n robots — bounded so that the
+  branching factor stays that of one robot wherever a robot can push alone: only for
+  the objects that one robot does not move by :data:`MOVES_ALONE_M` in any centred push
+  from the initial state (:meth:`Imagination.moves_alone`, probed once when the domain
+  is made, outside the search and its budget), and only at the offsets of
+  :attr:`ActionGrid.joint_offsets` (centred: 0). A scene of light objects thus plans
+  exactly the pushes of one robot; each immovable object adds 4 directions × (n − 1)
+  sizes × 1 offset (8 with three robots, against its 12 one-robot pushes).
+* **cost**: every robot's driving, summed (:class:`PushOutcome`).
+* **key**: the object poses as above, then every robot's position quantised to
+  :attr:`key_robot_m` (1 cm): with a team the utility depends on where the robots are
+  (each must have a way through), so states that differ there differ.
+
+Budgets are metres (``budget_m``, default 3 m: about 25 s of driving at full speed; a
+team's budget is shared by all its robots).
 """
 
 from __future__ import annotations
@@ -28,7 +45,7 @@ from dataclasses import dataclass
 
 from onboard.geometry import yaw_from_quat
 from onboard.obstruction.actions import PushAction
-from onboard.obstruction.imagination import Imagination, ImaginedState
+from onboard.obstruction.imagination import MOVES_ALONE_M, Imagination, ImaginedState
 from onboard.planning.domain import Transition
 
 __all__ = ["ActionGrid", "ObstructionDomain"]
@@ -39,6 +56,7 @@ class ActionGrid:
     directions: tuple[int, ...] = (0, 1, 2, 3)
     offsets: tuple[float, ...] = (-0.3, 0.0, 0.3)
     durations_s: tuple[float, ...] = (2.0,)
+    joint_offsets: tuple[float, ...] = (0.0,)  # of joint pushes (teams only)
 
 
 class ObstructionDomain:
@@ -52,12 +70,14 @@ class ObstructionDomain:
         budget_m: float = 3.0,
         key_resolution_m: float = 0.005,
         key_yaw_rad: float = math.radians(5.0),
+        key_robot_m: float = 0.01,
     ) -> None:
         self.imagination = imagination
         self.grid = grid or ActionGrid()
         self.budget_m = budget_m
         self.key_resolution_m = key_resolution_m
         self.key_yaw_rad = key_yaw_rad
+        self.key_robot_m = key_robot_m
         self._utility: dict[Hashable, float] = {}
         n = len(imagination.scene.objects)
         g = self.grid
@@ -68,6 +88,30 @@ class ObstructionDomain:
             for o in g.offsets
             for t in g.durations_s
         )
+        # Objects that get joint pushes (the module docstring): none without a team.
+        self.joint_objects: tuple[int, ...] = ()
+        team = imagination.robots
+        if team > 1 and g.joint_offsets:
+            s0 = self.initial_state()
+            self.joint_objects = tuple(
+                i
+                for i in range(n)
+                if not imagination.moves_alone(
+                    s0,
+                    i,
+                    directions=g.directions,
+                    duration_s=max(g.durations_s),
+                    threshold_m=MOVES_ALONE_M,
+                )
+            )
+            self._actions += tuple(
+                PushAction(i, d, o, t, k)
+                for i in self.joint_objects
+                for d in g.directions
+                for k in range(2, team + 1)
+                for o in g.joint_offsets
+                for t in g.durations_s
+            )
 
     def initial_state(self) -> ImaginedState:
         return self.imagination.initial_state()
@@ -92,7 +136,11 @@ class ObstructionDomain:
                     round(tilt * 20),
                 )
             )
-        return tuple(parts)
+        if not state.other_robots:
+            return tuple(parts)
+        rr = self.key_robot_m
+        robots = tuple((round(p.x_m / rr), round(p.y_m / rr)) for p in state.robots)
+        return (*parts, robots)
 
     def actions(self, state: ImaginedState) -> Sequence[PushAction]:
         return self._actions

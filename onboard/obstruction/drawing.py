@@ -115,7 +115,8 @@ def draw_plan(
     for ax, (state, label) in zip(axes, panels, strict=True):
         res = im.utility(state, with_path=True)
         draw(ax, scene.arena, im.footprints(state), res, title=f"{label}: score {res.score:.2f}")
-        ax.plot(state.robot.x_m, state.robot.y_m, "o", color="tab:green", ms=6, label="robot")
+        for r in state.robots:  # one, or a team's
+            ax.plot(r.x_m, r.y_m, "o", color="tab:green", ms=6, label="robot")
         for i, (x, y, _) in enumerate(state.positions_m):
             ax.annotate(
                 f"o{i}", (x, y), ha="center", va="center", fontsize=8, fontweight="bold",
@@ -131,6 +132,7 @@ def draw_plan(
         text = "   ".join(
             f"{k + 1}. o{a['object_index']} towards {DIRECTION_NAMES[a['direction']]}, "
             f"offset {a['offset']:+.1f}, {a['duration_s']:g} s"
+            + (f", {a['n_robots']} robots" if a.get("n_robots", 1) > 1 else "")
             for k, a in enumerate(actions)
         )
         fig.text(0.5, 0.01, f"pushes: {text}", ha="center", va="bottom", fontsize=8, wrap=True)

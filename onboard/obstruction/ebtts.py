@@ -164,6 +164,8 @@ def path_memories(
     tree: dict[str, Any],
     actions: list[Any],
     rrvs: SceneRRVs,
+    *,
+    robots: int = 1,
 ) -> list[tuple[SceneKey, dict[str, tuple[int, float]]]]:
     """The scenes along a solved plan, each with its node's action statistics.
 
@@ -171,14 +173,15 @@ def path_memories(
     the scene changes with every push. Remembering the plan's intermediate scenes too
     gives the deeper nodes of a later search something to recall. At each of them the
     plan's own move is stored with mean reward 1 (it reaches a goal) and the node's
-    total visits; the other moves keep what the search measured.
+    total visits; the other moves keep what the search measured. ``robots`` is the team
+    the plan was made for (the plan is replayed with it).
     """
     from onboard.obstruction.imagination import Imagination
 
     nodes = {n["id"]: n for n in tree["nodes"]}
     node = next(n for n in tree["nodes"] if n["parent"] is None)
     out = []
-    with Imagination(scene) as im:
+    with Imagination(scene, robots=robots) as im:
         state = im.initial_state()
         for a in actions:
             stats = node_action_stats(tree, node["id"])
@@ -213,6 +216,7 @@ def remember_plan(
     reaches_goal: bool,
     mode: str = "path",
     memory_id: str | None = None,
+    robots: int = 1,
 ) -> list[str]:
     """Offer a solved plan's scenes to ``memory``; the ids of the memories retained.
 
@@ -222,14 +226,15 @@ def remember_plan(
     statistics, as the thesis. Each scene is retained when it differs enough from the
     memories held before (the retention rule, :meth:`ExperienceMemory.retains`). With
     ``memory_id``, the k-th scene offered is named ``{memory_id}#{k}`` (made unique if
-    the memory holds that id: :meth:`ExperienceMemory.unique_id`).
+    the memory holds that id: :meth:`ExperienceMemory.unique_id`). ``robots``: the team
+    the plan was made for.
     """
     if mode not in REMEMBER_MODES:
         raise ValueError(f"remember mode must be one of {REMEMBER_MODES}, got {mode!r}")
     if not reaches_goal:
         return []
     if mode == "path":
-        entries = path_memories(scene, tree, list(actions), rrvs)
+        entries = path_memories(scene, tree, list(actions), rrvs, robots=robots)
     else:
         entries = [(scene_key(scene, rrvs), root_action_stats(tree))]
     # Each scene is judged against the memories held before this plan, not against the

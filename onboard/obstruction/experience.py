@@ -33,8 +33,9 @@ the agent's memory" — the thesis leaves how open.
   :class:`~onboard.planning.experience.ExperienceProvider`: builds the search state's
   scene key, recalls the best memory with a recall method (loop closure or saccades),
   and translates the memory's actions into the current scene's names through the
-  correspondence (memory object j → query object i: ``o{j}:…`` becomes ``o{i}:…``;
-  moves on unmatched memory objects are dropped). The move score is
+  correspondence (memory object j → query object i: ``o{j}:…`` becomes ``o{i}:…``, a
+  joint push keeping its ``:r{n}``; moves on unmatched memory objects are dropped). The
+  move score is
 
       e(i, m) = clip(mean_reward, 0, 1) · visits / (visits + 1)
 
@@ -709,10 +710,10 @@ def translate_actions(
     """Move scores renamed from memory object indices to query ones; unmatched dropped."""
     out: dict[str, float] = {}
     for name, stat in action_stats.items():
-        j, k, offset, duration = parse_action_name(name)
+        j, *rest = parse_action_name(name)  # a joint push keeps its number of robots
         i = correspondence.get(j)
         if i is not None:
-            out[action_name(i, k, offset, duration)] = move_score(stat)
+            out[action_name(i, *rest)] = move_score(stat)
     return out
 
 

@@ -14,7 +14,11 @@ object's id, the fingerprint of the scene it was made for (``scene_sha256``:
 :meth:`ObstructionScene.fingerprint`), the predicted utility and the search statistics.
 :func:`read_plan` is its one reader, and :meth:`PlanDocument.actions_for` checks it
 against the scene it is to run in: the scenario's name, the fingerprint, and each
-action's object index and id.
+action's object index and id. A plan made for a team (``robots`` > 1) also says, per
+action, which of the scene's robots make it (``robot_indices``), and a joint push's
+action its ``n_robots``; the reader checks that they agree (distinct indices of the
+team, as many as the push needs) and :meth:`PlanDocument.actions_for` that the scene
+has that many robots. A plan without these keys is a one-robot plan, as before.
 """
 
 from __future__ import annotations
@@ -89,10 +93,11 @@ def load_scene(name_or_path: str, scenarios_dir: str | Path | None = None) -> Ob
 
 def describe_push(action: PushAction, object_id: str) -> str:
     """A push in words, as the commands print it."""
-    return (
+    words = (
         f"push {object_id} towards {action.direction_name} at {action.offset:+.1f} of its "
         f"face for {action.duration_s:g} s"
     )
+    return words if action.n_robots == 1 else f"{words}, {action.n_robots} robots side by side"
 
 
 @dataclass(frozen=True)
@@ -105,6 +110,9 @@ class PlanDocument:
     scene_sha256: str  # that scene's fingerprint
     actions: tuple[dict[str, Any], ...]  # as written; each has valid push fields
     predicted_utility: float | None
+    robots: int = 1  # the team the plan was made for: the scene's first ``robots`` robots
+    # Per action, the robots that make it (scene robot indices), None where not named.
+    robot_indices: tuple[tuple[int, ...] | None, ...] = ()
 
     def actions_for(self, scene: ObstructionScene, *, scene_source: str) -> list[PushAction]:
         """The plan's pushes, if this plan was made for ``scene`` (read from
@@ -125,6 +133,13 @@ class PlanDocument:
                 f"has {actual[:12]}…)",
                 subject=self.source,
                 hint=f"the scene changed since it was planned: {replan}",
+            )
+        if self.robots > len(scene.robots):
+            raise ConfigError(
+                f"the plan is for {self.robots} robots, scene {scene.name!r} has start "
+                f"poses for {len(scene.robots)}",
+                subject=self.source,
+                hint=replan,
             )
         return _actions(scene, self.actions, self.source, hint=replan)
 
@@ -187,6 +202,7 @@ def plan_from_document(doc: Any, *, source: str) -> PlanDocument:
             subject=source,
             hint=f"plan again: {_PLAN_HINT}",
         )
+    robots, who = _team_of(d, actions, source)
     return PlanDocument(
         source=source,
         format_version=version,
@@ -194,7 +210,47 @@ def plan_from_document(doc: Any, *, source: str) -> PlanDocument:
         scene_sha256=sha,
         actions=tuple(actions),
         predicted_utility=utility,
+        robots=robots,
+        robot_indices=who,
     )
+
+
+def _team_of(
+    d: dict[str, Any], actions: list[dict[str, Any]], source: str
+) -> tuple[int, tuple[tuple[int, ...] | None, ...]]:
+    """The plan's team size and each action's robots; ConfigError where they disagree."""
+    robots = d.get("robots", 1)
+    if isinstance(robots, bool) or not isinstance(robots, int) or robots < 1:
+        raise ConfigError(
+            f"robots {robots!r:.40} is not a number of robots (an integer >= 1)",
+            subject=source,
+            hint=_PLAN_HINT,
+        )
+    who: list[tuple[int, ...] | None] = []
+    for k, a in enumerate(actions):
+        n = a.get("n_robots", 1)  # checked by _check_action_fields
+        if n > robots:
+            raise ConfigError(
+                f"action {k} is a push by {n} robots, the plan is for {robots}",
+                subject=source,
+                hint=_PLAN_HINT,
+            )
+        raw = a.get("robot_indices")
+        if raw is None:
+            who.append(None)
+            continue
+        ok = isinstance(raw, list) and all(
+            isinstance(j, int) and not isinstance(j, bool) and 0 <= j < robots for j in raw
+        )
+        if not ok or len(set(raw)) != len(raw) or len(raw) != n:
+            raise ConfigError(
+                f"action {k}: robot_indices {raw!r:.60} are not {n} distinct robots of the "
+                f"plan's {robots} (0..{robots - 1})",
+                subject=source,
+                hint=_PLAN_HINT,
+            )
+        who.append(tuple(raw))
+    return robots, tuple(who)
 
 
 def plan_actions(

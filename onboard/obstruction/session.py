@@ -20,6 +20,14 @@ What ``onboard plan``, ``onboard bench obstruction`` and the daemon all do, in o
 The result, :class:`PlanResult`, holds all of it typed; :meth:`PlanResult.to_dict` is
 the plan document (``onboard plan --json``/``--out``; ``sim-hw execute`` reads it).
 
+A request plans for ``robots`` of the scene's robots (its first start poses; default 1,
+as every plan did before teams). With more, the imagination holds the team and the
+planner may push with several robots at once (:mod:`onboard.obstruction.domain`); the
+plan document then says ``robots`` and, for every action, which robots make it
+(``robot_indices``, the scene's robot indices, in slot order from the push's right to
+its left), and the predicted states hold every robot's pose. A one-robot plan document
+has none of these keys: it is what it always was.
+
 Every duration is measured on the session's :class:`~onboard.clock.Clock` (the
 system's monotonic clock by default): a daemon on simulated time passes its own, and
 with an iteration budget and a seed nothing read from the clock changes the plan.
@@ -111,6 +119,7 @@ class PlanRequest:
     memory_id: str | None = None
     include_tree: bool = False  # the search tree's JSON export in the result
     search_config: SearchConfig = OBSTRUCTION_SEARCH
+    robots: int = 1  # how many of the scene's robots (its first start poses) plan together
 
     def check(self) -> None:
         """PlanRequestError naming the first invalid field."""
@@ -153,6 +162,17 @@ class PlanRequest:
                 "remember_mode",
                 f"unknown mode {self.remember_mode!r}",
                 hint=", ".join(REMEMBER_MODES),
+            )
+        n_scene = len(self.scene.robots)
+        if (
+            isinstance(self.robots, bool)
+            or not isinstance(self.robots, int)
+            or not 1 <= self.robots <= n_scene
+        ):
+            raise PlanRequestError(
+                "robots",
+                f"{self.robots!r} robots asked for, the scene has start poses for {n_scene}",
+                hint=f"plan with 1 to {n_scene} robots",
             )
 
     @property
@@ -199,6 +219,11 @@ class PlanResult:
     # last ones are predicted_state and predicted_utility).
     predicted_states: tuple[ImaginedState, ...] = field(default=(), repr=False)
     predicted_utilities: tuple[float, ...] = ()
+    # With a team: which robots make each push as replayed (scene robot indices, in slot
+    # order; empty for a push the replay could not make), and the objects that got joint
+    # pushes.
+    action_robots: tuple[tuple[int, ...], ...] = ()
+    joint_objects: tuple[int, ...] = ()
 
     @property
     def scene(self) -> ObstructionScene:
@@ -232,6 +257,11 @@ class PlanResult:
             "predicted_final_state": _state_doc(self.predicted_state),
             "scene": rq.scene.to_dict(),
         }
+        if rq.robots > 1:
+            doc["robots"] = rq.robots
+            doc["joint_objects"] = [objects[i].spec.object_id for i in self.joint_objects]
+            for a, who in zip(doc["actions"], self.action_robots, strict=True):
+                a["robot_indices"] = list(who)
         if self.recall is not None:
             doc["root_recall"] = self.recall.to_dict()
             doc["recalls"] = {"run": self.recalls_run, "cached": self.recalls_cached}
@@ -241,11 +271,14 @@ class PlanResult:
 
 
 def _state_doc(state: ImaginedState) -> dict[str, Any]:
-    return {
+    doc = {
         "positions_m": [list(p) for p in state.positions_m],
         "orientations_xyzw": [list(q) for q in state.orientations_xyzw],
         "robot": [state.robot.x_m, state.robot.y_m, state.robot.yaw_rad],
     }
+    if state.other_robots:
+        doc["robots"] = [[r.x_m, r.y_m, r.yaw_rad] for r in state.robots]
+    return doc
 
 
 class PlanningSession:
@@ -309,7 +342,7 @@ class PlanningSession:
         )
         before = (experience.recalls, experience.hits) if experience is not None else (0, 0)
         watch = Stopwatch(self.clock)
-        with Imagination(scene) as im:
+        with Imagination(scene, robots=rq.robots) as im:
             domain = ObstructionDomain(im, budget_m=rq.budget_m)
             s0 = domain.initial_state()
             u0 = domain.utility(s0)
@@ -323,11 +356,13 @@ class PlanningSession:
             )
             search_pushes = im.pushes
             # The plan replayed from the scene: the state and utility after each push.
-            state, states, utilities = s0, [], []
+            state, states, utilities, who = s0, [], [], []
             for a in out.plan.actions:
-                state = im.push(state, a).state
+                pushed = im.push(state, a)
+                state = pushed.state
                 states.append(state)
                 utilities.append(im.utility(state).score)
+                who.append(pushed.robots)
             final_u = utilities[-1] if utilities else u0
         wall_s = watch.elapsed_s
         after = (experience.recalls, experience.hits) if experience is not None else (0, 0)
@@ -344,6 +379,7 @@ class PlanningSession:
                     reaches_goal=bool(out.plan.reaches_goal),
                     mode=rq.remember_mode,
                     memory_id=rq.memory_id,
+                    robots=rq.robots,
                 )
             )
         return PlanResult(
@@ -366,6 +402,8 @@ class PlanningSession:
             tree=out.tree if rq.include_tree else None,
             recalls_run=after[0] - before[0],
             recalls_cached=after[1] - before[1],
+            action_robots=tuple(who) if rq.robots > 1 else (),
+            joint_objects=domain.joint_objects,
         )
 
     def _provider(

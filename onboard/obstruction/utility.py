@@ -30,6 +30,12 @@ Where this goes beyond the thesis, which leaves path planning open:
   ``g − resolution_m`` (even). ``tests/test_obstruction_utility.py`` pins this down.
   Features thinner than one cell may not block (a leak one or two cells wide, which no
   robot wider than two cells fits through); every obstacle blocks at least one cell.
+- **Every robot's way** (``also_from_xy``, for a team): thesis §3.1 asks for "a path
+  from all robots' locations to the opposite side". The start region stands for the
+  robots' locations when there is one robot (as it always has); with a team each
+  robot's own location must be joined to the goal too, so the score is that of the
+  narrowest of the widest paths from the start region and from every robot (0 when any
+  is cut off), found by the same bisection with all sources checked per threshold.
 - **Reachability** (:func:`reachable`): whether a robot of a given width can drive from
   one point to another without touching anything, and how far (the planner's check that
   an approach pose can be reached without pushing something else, and its drive-distance
@@ -200,6 +206,7 @@ class UtilityEvaluator:
         *,
         with_path: bool = True,
         start_xy: Sequence[float] | None = None,
+        also_from_xy: Sequence[Sequence[float]] = (),
     ) -> WidestPath:
         """The utility of the state with these obstacles (see :func:`widest_path`)."""
         cmap = self.clearance(obstacles)
@@ -211,18 +218,34 @@ class UtilityEvaluator:
             start = _disc_mask(self.arena, free.shape, start_xy, self.robot_width_m / 2) & free
         goal = self._goal & free
         none = WidestPath(0.0, 0.0, False, self.robot_width_m, r)
-        if not start.any() or not goal.any():
+        # Every robot of ``also_from_xy`` must reach the goal too: the bottleneck is then
+        # the narrowest of their widest paths (thesis §3.1: "from all robots' locations").
+        others = [
+            _disc_mask(self.arena, free.shape, xy, self.robot_width_m / 2) & free
+            for xy in also_from_xy
+        ]
+        if not start.any() or not goal.any() or not all(m.any() for m in others):
             return none
-        hi = int(min(d2[start].max(), d2[goal].max()))
+        hi = int(min(d2[start].max(), d2[goal].max(), *(d2[m].max() for m in others)))
         # Candidate thresholds: the squared distances that occur (the answer is one).
         present = np.flatnonzero(np.bincount(d2[free].ravel(), minlength=hi + 1)[: hi + 1])
         present = present[present >= 1]
-        if not _joined(d2, 1, start, goal):
+        if others:
+            sources = [start, *others]
+
+            def joined(k: int) -> bool:
+                return _all_joined(d2, k, sources, goal)
+        else:
+
+            def joined(k: int) -> bool:
+                return _joined(d2, k, start, goal)
+
+        if not joined(1):
             return none
         lo_i, hi_i = 0, len(present) - 1  # invariant: present[lo_i] is feasible
         while lo_i < hi_i:
             mid = (lo_i + hi_i + 1) // 2
-            if _joined(d2, int(present[mid]), start, goal):
+            if joined(int(present[mid])):
                 lo_i = mid
             else:
                 hi_i = mid - 1
@@ -304,6 +327,7 @@ def widest_path(
     robot_width_m: float = EPUCK1.width_m,
     with_path: bool = True,
     start_xy: Sequence[float] | None = None,
+    also_from_xy: Sequence[Sequence[float]] = (),
 ) -> WidestPath:
     """The utility of a state: the widest path from the start region to the goal region.
 
@@ -311,12 +335,18 @@ def widest_path(
     along the path (module docstring), ``score = width_m / robot_width_m`` (0 when start
     and goal are disconnected), ``passable = score >= 1``. ``start_xy`` replaces the
     start region by the cells a robot centred there covers (thesis: "from the current
-    position of the robot"). ``with_path=False`` skips the path, the bottleneck and the
-    gap (under half the time: for the planner's inner loop). For repeated calls on one arena use
-    :class:`UtilityEvaluator`.
+    position of the robot"). ``also_from_xy`` are more robots' positions (a team's, thesis
+    §3.1: "a path from all robots' locations to the opposite side"): each robot's cells
+    must be joined to the goal as well, so ``width_m`` is the narrowest of the widest
+    paths from the start and from every one of them (0 if any is cut off); the path
+    returned is the start's. ``with_path=False`` skips the path, the bottleneck and the
+    gap (under half the time: for the planner's inner loop). For repeated calls on one
+    arena use :class:`UtilityEvaluator`.
     """
     ev = UtilityEvaluator(arena, robot_width_m)
-    return ev.widest_path(obstacles, with_path=with_path, start_xy=start_xy)
+    return ev.widest_path(
+        obstacles, with_path=with_path, start_xy=start_xy, also_from_xy=also_from_xy
+    )
 
 
 def reachable(
@@ -368,6 +398,15 @@ def _joined(d2: np.ndarray, k: int, start: np.ndarray, goal: np.ndarray) -> bool
     seen[labels[start]] = True
     seen[0] = False
     return bool(seen[labels[goal]].any())
+
+
+def _all_joined(d2: np.ndarray, k: int, sources: Sequence[np.ndarray], goal: np.ndarray) -> bool:
+    """Whether every one of ``sources`` is joined to ``goal`` through cells of d² ≥ k."""
+    labels, n = ndimage.label(d2 >= k, structure=_structure(k))
+    reached = np.zeros(n + 1, dtype=bool)
+    reached[labels[goal]] = True
+    reached[0] = False
+    return all(bool(reached[labels[s]].any()) for s in sources)
 
 
 def _is_convex(poly: np.ndarray) -> bool:
