@@ -73,6 +73,7 @@ budget_m = 2.5
 min_recall_q = 0.75
 stop_on_goal = false
 remember = false
+max_memories = 250
 
 [execution]
 closed_loop = false

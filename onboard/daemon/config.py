@@ -41,6 +41,7 @@ planning.min_recall_q  recall threshold q(s, m) for EBTTS (0.6)
 planning.stop_on_goal  end a search at its first plan that opens the way (true); false
                        spends the whole budget looking for a cheaper plan
 planning.remember      remember cleared scenes into the experience memory (true)
+planning.max_memories  a memory holding this many takes no more from peers (1000)
 execution.closed_loop  compare the map with the imagined state after every push and replan
                        when they diverge (true); false executes each plan to its end blindly
                        (the open-loop baseline of ``onboard bench daemon``)
@@ -166,6 +167,7 @@ class PlanningConfig:
     min_recall_q: float = 0.6
     stop_on_goal: bool = True
     remember: bool = True
+    max_memories: int = 1000
 
 
 @dataclass(frozen=True)
@@ -283,6 +285,7 @@ _RULES: dict[str, tuple[Any, str]] = {
     "planning.seed": (lambda v: 0 <= v < 2**32, "an integer in [0, 2**32)"),
     "planning.budget_m": (_positive, "a positive number of metres"),
     "planning.min_recall_q": (lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]"),
+    "planning.max_memories": (lambda v: 1 <= v <= 1_000_000, "a count from 1"),
     "execution.replan_distance_m": (_positive, "a positive distance in metres"),
     "execution.replan_yaw_deg": (_positive, "a positive angle in degrees"),
     "execution.max_replans": (lambda v: 0 <= v <= 100, "a count from 0 to 100"),

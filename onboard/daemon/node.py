@@ -42,6 +42,13 @@ their own way again. A leader that loses its lease stops pushing and is blocked 
 The protocol's messages are inputs like any other (recorded, replayed); its state is
 persisted through ``save_swarm`` before any vote is sent.
 
+**Shared experience** (in a swarm): the robot that cleared an obstruction publishes each
+memory it gained (``ExperienceShare`` on ``onboard/<id>/experience``); a member that
+hears one checks it as the memory file's reader would (the RRV dimensions of its model,
+the scene's form) and merges it under the retention rule — a memory it holds (by id) or
+one too similar to a held one is not added — and saves its memory. A memory that holds
+``planning.max_memories`` memories takes no more shared ones (counted).
+
 Messages are checked here for what only the daemon can judge (the transport checked
 their form): stamps too far ahead of or behind its clock, a pose or map of another
 robot, a map object whose model the robot does not know, a clock that jumps ahead.
@@ -74,14 +81,18 @@ from onboard.messages.errors import (
     RefusedError,
     StaleMessageError,
     UnknownObjectError,
+    ValidationError,
 )
 from onboard.messages.types import (
     DaemonState,
     DaemonStatus,
+    ExperienceShare,
     HardwareState,
     MappedObject,
     ObjectMap,
     PoseEstimate,
+    SharedAction,
+    SharedObject,
     SimClockTick,
 )
 from onboard.obstruction.actions import PushAction
@@ -224,6 +235,10 @@ class DaemonLogic:
             if self.members:
                 self._swarm(t).on_message(key, envelope, t)
             return
+        if isinstance(body, ExperienceShare):
+            if self.members and parsed.robot_id != self.robot_id:
+                self._on_shared(key, envelope.sender, body, t)
+            return
         if parsed.robot_id != self.robot_id:
             self.out.reject(key, t, OtherRobotError(key, f"not for {self.robot_id}"))
             return
@@ -275,6 +290,73 @@ class DaemonLogic:
         )
         q = self.session.recall(scene, self.memory, min_recall_q=0.0).q
         return min(1.0, max(0.0, float(q)))
+
+    def _share(self, obstruction_id: str, memory_ids: list[str]) -> None:
+        """Publish each memory gained clearing ``obstruction_id`` to the peers."""
+        assert self.memory is not None
+        for mid in memory_ids:
+            m = self.memory[mid]
+            d = m.to_dict()
+            self.out.publish(
+                keys.robot_key(self.robot_id, keys.Topic.EXPERIENCE),
+                ExperienceShare(
+                    obstruction_id,
+                    m.memory_id,
+                    tuple(SharedObject(o["object_id"], tuple(o["rrv"]), tuple(o["xy_m"]))
+                          for o in d["objects"]),
+                    tuple(SharedAction(name, int(v), float(r))
+                          for name, (v, r) in sorted(d["actions"].items())),
+                ),
+            )  # fmt: skip
+            self.out.decide("memory_shared", self._t(), {"obstruction": obstruction_id,
+                                                         "memory_id": mid})  # fmt: skip
+
+    def _on_shared(self, key: str, sender: str, share: ExperienceShare, t_ns: int) -> None:
+        """A peer's memory: checked, merged under the retention rule, saved."""
+        from onboard.obstruction.experience import Memory
+
+        robot = keys.parse(key).robot_id
+        if sender != robot:
+            self.out.reject(key, t_ns, OtherRobotError(key, f"sent by {sender}, not {robot}"))
+            return
+        memory = self.memory
+        if memory is None:
+            return
+        doc = {
+            "memory_id": share.memory_id,
+            "objects": [
+                {"object_id": o.object_id, "rrv": list(o.rrv), "xy_m": list(o.xy_m)}
+                for o in share.objects
+            ],
+            "actions": {a.name: [a.visits, a.mean_reward] for a in share.actions},
+        }
+        try:
+            shared = Memory.from_dict(doc)
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            self.out.reject(key, t_ns, ValidationError("body", share.memory_id, str(exc)[:200]))
+            return
+        dims = memory.dimensions
+        if dims is not None and shared.key.dimensions != dims:
+            why = f"has {shared.key.dimensions}-d RRVs, the model's are {dims}-d"
+            self.out.reject(key, t_ns, ValidationError("body.objects", share.memory_id, why))
+            return
+        if share.memory_id in {m.memory_id for m in memory.memories}:
+            outcome = "held"
+        elif len(memory) >= self.config.planning.max_memories:
+            outcome = "memory full"
+        elif not memory.retains(shared.key):
+            outcome = "too similar to a held memory"
+        else:
+            memory.add(shared)
+            outcome = "merged"
+            if self._save_memory is not None:
+                self._save_memory(memory)
+        self.out.decide(
+            "memory_received",
+            t_ns,
+            {"from": robot, "obstruction": share.obstruction_id, "memory_id": share.memory_id,
+             "outcome": outcome, "memories": len(memory)},
+        )  # fmt: skip
 
     def _obstruction_id(self) -> str:
         """The obstruction's name: the ids of the objects the map holds, so that robots
@@ -664,6 +746,8 @@ class DaemonLogic:
                     remembered = list(self._save_memory(self.memory))
         self._cleared_scene = None
         if self.leadership is not None and self._obstruction is not None:
+            if remembered:
+                self._share(self._obstruction, remembered)
             self.leadership.close(self._obstruction, self._t())
         self._obstruction = None
         self.out.decide(

@@ -244,6 +244,7 @@ class Daemon:
             subscribe(keys.SIM_CLOCK)
         if self.logic.members:
             subscribe(keys.all_swarm())
+            subscribe(keys.all_robots(keys.Topic.EXPERIENCE))
             self._handles.append(
                 self.transport.subscribe_liveliness(
                     keys.all_robots(keys.Topic.ALIVE), self._enqueue, history=True

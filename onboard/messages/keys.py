@@ -19,6 +19,7 @@ onboard/<id>/swarm/vote       SwarmVote          the robot's daemon    every dae
 onboard/<id>/swarm/heartbeat  SwarmHeartbeat     the robot's daemon    every daemon
 onboard/<id>/swarm/ack        SwarmAck           the robot's daemon    every daemon
 onboard/<id>/swarm/closed     SwarmClosed        the robot's daemon    every daemon
+onboard/<id>/experience       ExperienceShare    the robot's daemon    every daemon
 sim/clock                     SimClockTick       the emulated world    every node on sim time
 sim/alive                     liveliness token   the emulated world    daemons, onboard demo
 ============================  =================  ====================  ===========================
@@ -54,6 +55,7 @@ from dataclasses import dataclass
 from onboard.messages.errors import KeyExprError
 from onboard.messages.types import (
     DaemonStatus,
+    ExperienceShare,
     HardwareState,
     ObjectMap,
     PoseEstimate,
@@ -124,6 +126,7 @@ class Topic(enum.Enum):
     SWARM_HEARTBEAT = "swarm/heartbeat"
     SWARM_ACK = "swarm/ack"
     SWARM_CLOSED = "swarm/closed"
+    EXPERIENCE = "experience"
 
 
 @dataclass(frozen=True)
@@ -185,6 +188,13 @@ KEYS: tuple[KeySpec, ...] = (
             (Topic.SWARM_ACK, SwarmAck),
             (Topic.SWARM_CLOSED, SwarmClosed),
         )
+    ),
+    KeySpec(
+        "onboard/<robot_id>/experience",
+        ExperienceShare,
+        "the robot's daemon",
+        "every daemon",
+        Topic.EXPERIENCE,
     ),
     KeySpec(SIM_CLOCK, SimClockTick, "the emulated world", "every node on sim time"),
     KeySpec(SIM_ALIVE, None, "the emulated world", "daemons, onboard demo"),

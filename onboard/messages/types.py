@@ -345,6 +345,53 @@ class SwarmClosed:
     term: int = field(metadata=spec(_TERM, "the sender's term of this obstruction"))
 
 
+#: RRV floats are bounded like the dataset's, action statistics by these.
+_RRV_VALUE = Float(-_DATASET_LIMIT, _DATASET_LIMIT)
+_MEMORY_ID = Str(128, 1, r"[A-Za-z0-9_.:#~+=-]+")
+_ACTION_NAME = Str(64, 1, r"[A-Za-z0-9_.:+-]+")
+
+
+@struct_type
+@dataclass(frozen=True)
+class SharedObject:
+    """One object of a shared memory's scene: its id there, its RRV, its position."""
+
+    object_id: str = field(metadata=spec(_OBJECT_ID, "the object's id in the memory"))
+    rrv: tuple[float, ...] = field(
+        metadata=spec(Array(_RRV_VALUE, 1, 64), "its relevant-representation vector")
+    )
+    xy_m: tuple[float, float] = field(
+        metadata=spec(Array.fixed(_POSITION, 2), "its position (x, y), m")
+    )
+
+
+@struct_type
+@dataclass(frozen=True)
+class SharedAction:
+    """A move's statistics in a shared memory: e(i, m) as visits and mean reward."""
+
+    name: str = field(metadata=spec(_ACTION_NAME, "the push's name (actions.py)"))
+    visits: int = field(metadata=spec(_COUNT, "times the move was tried"))
+    mean_reward: float = field(metadata=spec(Float(-1e6, 1e6), "its mean reward"))
+
+
+@message_type("onboard.ExperienceShare", wire=True)
+@dataclass(frozen=True)
+class ExperienceShare:
+    """A memory a robot gained clearing an obstruction, for its peers: the solved
+    scene (its objects' RRVs and positions) and its moves' statistics. Receivers check
+    it further as the memory file's reader does (dimensions, the retention rule)."""
+
+    obstruction_id: str = field(metadata=spec(_OBSTRUCTION_ID, "the obstruction cleared"))
+    memory_id: str = field(metadata=spec(_MEMORY_ID, "the memory's id"))
+    objects: tuple[SharedObject, ...] = field(
+        metadata=spec(Array(Struct(SharedObject), 1, 32), "the scene's objects")
+    )
+    actions: tuple[SharedAction, ...] = field(
+        metadata=spec(Array(Struct(SharedAction), 0, 256), "the moves' statistics")
+    )
+
+
 # -- recording messages: the interaction dataset ---------------------------------------
 
 
