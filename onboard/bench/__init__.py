@@ -32,6 +32,7 @@ BENCHMARKS: tuple[str, ...] = (
     "obstruction",
     "daemon",
     "faults",
+    "swarm",
 )
 
 # Inline markup never spans a blank line (a paragraph break), but may span a line break.

@@ -81,6 +81,7 @@ def _write_config(
     *,
     listen: int | None = None,
     members: tuple[str, ...] = (),
+    seed_experience: str = "",
 ) -> Path:
     """One daemon's configuration. Peers with scouting off route nothing for each other:
     in a swarm every daemon listens on its own port and connects to those before it."""
@@ -93,6 +94,7 @@ def _write_config(
     path.write_text(
         "# written by onboard demo\n"
         f"[robot]\nid = {_toml_str(rid)}\n\n"
+        f"[models]\nseed_experience = {_toml_str(seed_experience)}\n\n"
         f"[state]\ndir = {_toml_str(str(state))}\n\n"
         f"[world]\nscenario = {_toml_str(scenario)}\n\n"
         f"[zenoh]\n{zenoh}\n"
@@ -133,6 +135,7 @@ def run_demo(
     fresh: bool = False,
     picture: bool = True,
     quiet: bool = False,
+    seed_experience: str = "",
 ) -> DemoResult:
     """Run the demo (module docstring); the result."""
     if robots < 1:
@@ -221,6 +224,7 @@ def run_demo(
             cfg = _write_config(
                 out_dir, rid, scenario, (port, monitor_port, *peer_ports[:i]), budget_s,
                 listen=peer_ports[i] if swarm else None, members=tuple(ids) if swarm else (),
+                seed_experience=seed_experience,
             )  # fmt: skip
             argv = [sys.executable, "-m", "onboard", "run", "--config", str(cfg)]
             proc = subprocess.Popen(
