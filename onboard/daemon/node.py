@@ -33,8 +33,9 @@ time):
    daemon **fails** (wheels stopped; it keeps publishing its status).
 
 **Leadership** (``swarm.members`` of two robots or more; :mod:`onboard.swarm.leadership`):
-a blocked robot reports its obstruction — named by the ids of the objects its map holds,
-so robots behind the same objects name it alike — and every member bids its recall
+a blocked robot joins the open obstruction another robot reported whose map shares an
+object with its own (the lowest id, when several do), else reports its own — named by
+the ids of the objects its map holds — and every member bids its recall
 quality q for the reported map (its experience memory's best similarity, 0 without
 one). Only the elected leader, while it holds its lease, plans and pushes; the others
 wait with their wheels stopped until the leader closes the obstruction, then judge
@@ -395,9 +396,21 @@ class DaemonLogic:
                 )
                 return
             oid = None
+        joined = self._shared_obstruction(sw)
+        if oid is not None and joined is not None and joined < oid:
+            # Two robots reported one obstruction under two names (their maps held
+            # different objects): every robot goes with the lowest id, and this one is
+            # closed, so that its leader, if it has one, stops acting on it.
+            self.out.decide("obstruction_merged", now, {"from": oid, "into": joined})
+            sw.close(oid, now)
+            oid = self._obstruction = joined
         if oid is None:
-            oid = self._obstruction = self._obstruction_id()
-            sw.report(oid, self._mapped(), now)
+            if joined is not None:
+                oid = self._obstruction = joined
+                self.out.decide("obstruction_joined", now, {"obstruction": oid})
+            else:
+                oid = self._obstruction = self._obstruction_id()
+                sw.report(oid, self._mapped(), now)
         if sw.holds_lease(oid, now):
             self._start_plan()
             return
@@ -409,12 +422,28 @@ class DaemonLogic:
             self.detail = detail
             self._maybe_status(force=True)
 
+    def _shared_obstruction(self, sw: Leadership) -> str | None:
+        """The lowest id of the open obstructions whose reported map shares an object
+        with this robot's map (None: none does)."""
+        mine = {e.object_id for e in self.tracker.estimates(self.now_s)}
+        closed = set(sw.closed)
+        ids = []
+        for oid in sw.views():
+            ob = sw.obstruction(oid)
+            if oid not in closed and ob is not None and mine & {o.object_id for o in ob.objects}:
+                ids.append(oid)
+        return min(ids) if ids else None
+
     def _leads(self) -> bool:
         """Whether this robot may act on its obstruction: always alone; in a swarm, only
         as its leader holding the lease."""
         if not self.members or self._obstruction is None:
             return True
-        return self._swarm(self._t()).holds_lease(self._obstruction, self._t())
+        sw = self._swarm(self._t())
+        joined = self._shared_obstruction(sw)
+        if joined is not None and joined < self._obstruction:
+            return False  # another name of this obstruction: blocked again, it merges them
+        return sw.holds_lease(self._obstruction, self._t())
 
     def on_tick(self, now_ns: int) -> None:
         """A control tick on the system clock (on sim time, ``sim/clock`` ticks)."""

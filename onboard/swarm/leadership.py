@@ -602,6 +602,12 @@ class Leadership:
         self._send(SwarmClosed(obstruction_id, digest, term))
 
     # -- what the robot reads ---------------------------------------------------------------
+    def obstruction(self, obstruction_id: str) -> Obstruction | None:
+        """What this robot knows of an obstruction it follows (its reported map, when a
+        report reached it), None when it follows no such obstruction."""
+        e = self._elections.get(obstruction_id)
+        return None if e is None else e.obstruction
+
     def view(self, obstruction_id: str) -> LeaderView | None:
         """This robot's view of the obstruction's election (None: not followed)."""
         e = self._elections.get(obstruction_id)
