@@ -63,6 +63,7 @@ from mcap.writer import CompressionType, Writer
 
 from onboard.errors import OutputError
 from onboard.recording.errors import RecordingFormatError, RecordingValueError
+from onboard.recording.mcap_file import MAGIC
 from onboard.recording.reader import MAX_RECORD_BYTES
 from onboard.recording.writer import DEFAULT_CHUNK_SIZE
 
@@ -74,7 +75,6 @@ __all__ = [
     "recover",
 ]
 
-MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEADER = struct.Struct("<BQ")
 
 COMPLETE = "complete"

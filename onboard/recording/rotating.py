@@ -59,6 +59,9 @@ class RotatingRecorder:
         self.stem = stem
         self.max_bytes = max_bytes
         self.max_duration_ns = max_duration_ns
+        # The same, as limits no file reaches when there is none (one comparison each).
+        self._limit_bytes = max_bytes if max_bytes is not None else 2**64
+        self._limit_ns = max_duration_ns if max_duration_ns is not None else 2**64
         self._options: dict[str, Any] = {
             "profile": profile,
             "library": library,
@@ -71,7 +74,6 @@ class RotatingRecorder:
         self._state = _NEW
         self._current: McapRecorder | None = None
         self._specs: dict[str, ChannelSpec] = {}
-        self._sequence: dict[str, int] = {}
         self.paths: list[Path] = []
 
     @property
@@ -105,21 +107,26 @@ class RotatingRecorder:
             self._state = _STARTED
             return self
 
-    def _open_next(self) -> None:
+    def _open_next(self, previous: McapRecorder | None = None) -> McapRecorder:
+        """Start the next file, with every topic so far, numbered on from ``previous``."""
         path = self.path_of(len(self.paths))
         rec = McapRecorder(path, **self._options).start()
         self.paths.append(path)
         self._current = rec
-        for spec in self._specs.values():
-            rec.register(spec)
+        for topic, spec in self._specs.items():
+            rec.register(spec, next_sequence=previous.next_sequence(topic) if previous else 0)
+        return rec
 
     def rotate(self) -> None:
         """Finish the current file and start the next one now."""
         with self._lock:
-            current = self._require_started("rotate")
-            current.finish()
-            self._current = None
-            self._open_next()
+            self._rotated()
+
+    def _rotated(self) -> McapRecorder:
+        current = self._require_started("rotate")
+        current.finish()
+        self._current = None
+        return self._open_next(current)
 
     def finish(self) -> None:
         """Finish the current file. Idempotent."""
@@ -175,26 +182,23 @@ class RotatingRecorder:
         with self._lock:
             self._require_started("register a channel").register(spec)
             self._specs.setdefault(topic, spec)
-            self._sequence.setdefault(topic, 0)
 
     def has_channel(self, topic: str) -> bool:
         with self._lock:
             return topic in self._specs
 
     def _before_message(self, log_time_ns: int) -> McapRecorder:
-        current = self._require_started("write")
+        """The file the next message goes to: the current one, or the next if the
+        current one is full (see the module docstring)."""
+        current = self._current
+        if current is None:
+            raise RecorderStateError("write", self._state)
         first = current.first_log_time_ns
-        if current.message_count and (
-            (self.max_bytes is not None and current.size_bytes >= self.max_bytes)
-            or (
-                self.max_duration_ns is not None
-                and first is not None
-                and isinstance(log_time_ns, int)
-                and log_time_ns - first >= self.max_duration_ns
-            )
+        if first is not None and (  # the file holds a message
+            current.size_bytes >= self._limit_bytes
+            or (isinstance(log_time_ns, int) and log_time_ns - first >= self._limit_ns)
         ):
-            self.rotate()
-            current = self._require_started("write")
+            return self._rotated()
         return current
 
     def write(
@@ -202,22 +206,18 @@ class RotatingRecorder:
     ) -> None:
         with self._lock:
             current = self._before_message(log_time_ns)
-            seq = self._sequence.get(topic, 0)
-            current.write(
-                topic, log_time_ns, payload, publish_time_ns=publish_time_ns, sequence=seq
-            )
-            self._sequence[topic] = seq + 1
+            current.write(topic, log_time_ns, payload, publish_time_ns=publish_time_ns)
 
     def write_raw(
         self, topic: str, log_time_ns: int, data: bytes, *, publish_time_ns: int | None = None
     ) -> None:
-        with self._lock:
+        lock = self._lock
+        lock.acquire()  # not ``with``: twice the cost, on every message
+        try:
             current = self._before_message(log_time_ns)
-            seq = self._sequence.get(topic, 0)
-            current.write_raw(
-                topic, log_time_ns, data, publish_time_ns=publish_time_ns, sequence=seq
-            )
-            self._sequence[topic] = seq + 1
+            current.write_raw(topic, log_time_ns, data, publish_time_ns=publish_time_ns)
+        finally:
+            lock.release()
 
     def __repr__(self) -> str:
         return f"RotatingRecorder({str(self.directory)!r}, {self.stem!r}, {len(self.paths)} files)"

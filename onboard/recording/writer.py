@@ -10,6 +10,11 @@ Each schema is registered once per file, however many topics use it; a topic is
 registered once, and registering it again with another schema, encoding or metadata is
 an error, as is reusing a schema name for other content.
 
+The records of the file are laid out by :class:`~onboard.recording.mcap_file.
+McapFileWriter`; this module owns topics, conventions, checks and thread-safety. The
+daemon records every message it accepts, so :meth:`McapRecorder.write_raw` is kept to a
+couple of microseconds a message, chunk compression included.
+
 Flushing: with chunking (the default) messages collect in an open chunk that is
 compressed and handed to the stream when it reaches ``chunk_size`` bytes and at
 :meth:`~McapRecorder.finish`; a process that dies loses its open chunk (the reader can
@@ -26,7 +31,6 @@ make a file complete.
 from __future__ import annotations
 
 import json
-import operator
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,7 +38,6 @@ from types import TracebackType
 from typing import IO, Any, Protocol, Self, runtime_checkable
 
 import msgpack
-from mcap.writer import CompressionType, Writer
 
 from onboard.errors import OutputError
 from onboard.recording.errors import (
@@ -45,14 +48,16 @@ from onboard.recording.errors import (
     SchemaConflictError,
     UnknownTopicError,
 )
+from onboard.recording.mcap_file import (
+    FileChannel,
+    McapFileWriter,
+    check_compression,
+    checked_uint,
+)
 
 __all__ = ["DEFAULT_CHUNK_SIZE", "ChannelSpec", "McapRecorder", "Recorder", "schema_bytes"]
 
 DEFAULT_CHUNK_SIZE = 1024 * 1024
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": None}
-_MAX_TIME_NS = 2**64 - 1
-# A message record without its data: opcode, length, channel id, sequence, two times.
-_MESSAGE_OVERHEAD_BYTES = 1 + 8 + 2 + 4 + 8 + 8
 
 _NEW, _STARTED, _FINISHED = "not started", "started", "finished"
 
@@ -108,16 +113,6 @@ class Recorder(Protocol):
     def finish(self) -> None: ...
 
 
-def _time_ns(name: str, value: Any) -> int:
-    try:
-        t = operator.index(value)
-    except TypeError:
-        raise RecordingValueError(name, value, "is not an integer number of ns") from None
-    if not 0 <= t <= _MAX_TIME_NS:
-        raise RecordingValueError(name, value, "is not in [0, 2**64) ns")
-    return t
-
-
 class McapRecorder:
     """Writes messages to one MCAP file or binary stream.
 
@@ -139,10 +134,7 @@ class McapRecorder:
         chunked: bool = True,
         overwrite: bool = True,
     ) -> None:
-        if compression not in _COMPRESSION:
-            raise RecordingValueError(
-                "compression", compression, f"is not one of {', '.join(_COMPRESSION)}"
-            )
+        check_compression(compression)
         if chunk_size < 1:
             raise RecordingValueError("chunk_size", chunk_size, "is not a positive size")
         if isinstance(target, (str, Path)):
@@ -160,14 +152,14 @@ class McapRecorder:
         self._lock = threading.RLock()
         self._state = _NEW
         self._stream: IO[bytes] | None = None
-        self._writer: Writer | None = None
+        self._writer: McapFileWriter | None = None
+        # The writer once the file holds a message, for write_raw's common case: the
+        # first message takes the checked path, which notes its log time.
+        self._fast: McapFileWriter | None = None
+        self._size_bytes = self._message_count = 0  # what they are once finished
         self._schemas: dict[str, tuple[str, bytes, int]] = {}
-        self._channels: dict[str, tuple[ChannelSpec, int]] = {}
-        self._sequence: dict[str, int] = {}
-        self._start_offset = 0
-        self._last_tell = 0
-        self._pending_bytes = 0
-        self.message_count = 0
+        self._specs: dict[str, ChannelSpec] = {}
+        self._channels: dict[str, FileChannel] = {}
         self.first_log_time_ns: int | None = None
 
     # -- lifecycle ---------------------------------------------------------------------
@@ -198,16 +190,13 @@ class McapRecorder:
                         f"cannot create the recording ({exc.strerror or exc})",
                         subject=str(self.path),
                     ) from None
-            compression = _COMPRESSION[self.compression]
-            writer = Writer(
+            writer = McapFileWriter(
                 stream,
                 chunk_size=self.chunk_size,
-                compression=compression or CompressionType.NONE,
-                use_chunking=self.chunked,
+                compression=self.compression,
+                chunked=self.chunked,
             )
-            self._start_offset = stream.tell()
             writer.start(profile=self.profile, library=self.library)
-            self._last_tell = stream.tell()
             self._stream, self._writer = stream, writer
             self._state = _STARTED
             return self
@@ -220,12 +209,13 @@ class McapRecorder:
             if self._state == _FINISHED:
                 return
             writer, stream = self._writer, self._stream
-            self._writer = self._stream = None
+            self._writer = self._fast = self._stream = None
             self._state = _FINISHED
             if writer is None or stream is None:
                 return
             try:
                 writer.finish()
+                self._size_bytes, self._message_count = writer.size_bytes, writer.message_count
                 stream.flush()
             finally:
                 if self._target_stream is None:
@@ -237,11 +227,8 @@ class McapRecorder:
         compressed and written first, so that a process killed afterwards loses nothing
         recorded before the call (a long-running recorder calls this once a second)."""
         with self._lock:
-            if close_chunk and self._writer is not None and self._state == _STARTED:
-                self._writer.flush()  # mcap: finishes the chunk in progress
-                if self._stream is not None:
-                    self._pending_bytes = 0
-                    self._last_tell = self._stream.tell()
+            if close_chunk and self._writer is not None:
+                self._writer.close_chunk()
             if self._stream is not None:
                 self._stream.flush()
 
@@ -256,7 +243,7 @@ class McapRecorder:
     ) -> None:
         self.finish()
 
-    def _require_started(self, action: str) -> Writer:
+    def _require_started(self, action: str) -> McapFileWriter:
         if self._writer is None:
             raise RecorderStateError(action, self._state)
         return self._writer
@@ -284,13 +271,13 @@ class McapRecorder:
         )
         self.register(spec)
 
-    def register(self, spec: ChannelSpec) -> None:
-        """Register a channel from its :class:`ChannelSpec` (see :meth:`channel`)."""
+    def register(self, spec: ChannelSpec, *, next_sequence: int = 0) -> None:
+        """Register a channel from its :class:`ChannelSpec` (see :meth:`channel`); its
+        messages are numbered from ``next_sequence`` on (a file continuing another)."""
         with self._lock:
             writer = self._require_started("register a channel")
-            known = self._channels.get(spec.topic)
-            if known is not None:
-                old = known[0]
+            old = self._specs.get(spec.topic)
+            if old is not None:
                 for name in ("schema_name", "schema_data", "message_encoding", "metadata"):
                     if getattr(old, name) != getattr(spec, name):
                         raise ChannelConflictError(
@@ -304,8 +291,8 @@ class McapRecorder:
             if spec.schema_encoding:
                 have = self._schemas.get(spec.schema_name)
                 if have is None:
-                    schema_id = writer.register_schema(
-                        name=spec.schema_name, encoding=spec.schema_encoding, data=spec.schema_data
+                    schema_id = writer.add_schema(
+                        spec.schema_name, spec.schema_encoding, spec.schema_data
                     )
                     self._schemas[spec.schema_name] = (
                         spec.schema_encoding,
@@ -316,15 +303,14 @@ class McapRecorder:
                     raise SchemaConflictError(spec.schema_name, spec.topic)
                 else:
                     schema_id = have[2]
-            channel_id = writer.register_channel(
-                topic=spec.topic,
-                message_encoding=spec.message_encoding,
-                schema_id=schema_id,
-                metadata=spec.metadata,
+            self._channels[spec.topic] = writer.add_channel(
+                spec.topic,
+                spec.message_encoding,
+                schema_id,
+                spec.metadata,
+                next_sequence=next_sequence,
             )
-            self._channels[spec.topic] = (spec, channel_id)
-            self._sequence.setdefault(spec.topic, 0)
-            self._note_written(in_chunk_bytes=0)
+            self._specs[spec.topic] = spec
 
     def has_channel(self, topic: str) -> bool:
         with self._lock:
@@ -334,7 +320,15 @@ class McapRecorder:
     def channels(self) -> list[ChannelSpec]:
         """The registered channels, in registration order."""
         with self._lock:
-            return [spec for spec, _ in self._channels.values()]
+            return list(self._specs.values())
+
+    def next_sequence(self, topic: str) -> int:
+        """The sequence number the next message on ``topic`` gets (by default)."""
+        with self._lock:
+            channel = self._channels.get(topic)
+            if channel is None:
+                raise UnknownTopicError(topic)
+            return channel.next_sequence
 
     # -- messages ----------------------------------------------------------------------
     def write(
@@ -358,10 +352,10 @@ class McapRecorder:
         """The bytes ``payload`` is recorded as on ``topic`` (msgpack or json)."""
         with self._lock:
             self._require_started("write")
-            known = self._channels.get(topic)
-            if known is None:
+            spec = self._specs.get(topic)
+            if spec is None:
                 raise UnknownTopicError(topic)
-            encoding = known[0].message_encoding
+            encoding = spec.message_encoding
         if encoding == "msgpack":
             return msgpack.packb(payload, use_bin_type=True)
         if encoding == "json":
@@ -382,49 +376,71 @@ class McapRecorder:
         sequence: int | None = None,
     ) -> None:
         """Add already-encoded bytes, verbatim. ``publish_time_ns`` defaults to the log
-        time; ``sequence`` to the topic's count of messages so far."""
-        with self._lock:
-            writer = self._require_started("write")
-            known = self._channels.get(topic)
-            if known is None:
-                raise UnknownTopicError(topic)
-            log_t = _time_ns("log_time_ns", log_time_ns)
-            pub_t = (
-                log_t if publish_time_ns is None else _time_ns("publish_time_ns", publish_time_ns)
-            )
-            seq = self._sequence[topic] if sequence is None else sequence
-            if not 0 <= seq < 2**32:
-                raise RecordingValueError("sequence", seq, "is not in [0, 2**32)")
-            writer.add_message(
-                channel_id=known[1],
-                log_time=log_t,
-                data=bytes(data),
-                publish_time=pub_t,
-                sequence=seq,
-            )
-            self._sequence[topic] = seq + 1
-            self.message_count += 1
-            if self.first_log_time_ns is None:
-                self.first_log_time_ns = log_t
-            self._note_written(in_chunk_bytes=len(data) + _MESSAGE_OVERHEAD_BYTES)
+        time; ``sequence`` to the topic's count of messages so far.
 
-    def _note_written(self, *, in_chunk_bytes: int) -> None:
-        """Track the size: the stream moved when a chunk (holding what was just added)
-        was written; otherwise what was added waits in the open chunk."""
-        tell = self._stream.tell() if self._stream is not None else self._last_tell
-        if tell != self._last_tell:
-            self._pending_bytes = 0
-            self._last_tell = tell
-        else:
-            self._pending_bytes += in_chunk_bytes
+        Every recorded message takes this path, so its common case (bytes and an int
+        log time, to a file that holds a message already) costs two look-ups and one
+        :meth:`McapFileWriter.add_message`, which checks the ranges; anything else is
+        checked and converted first (:meth:`_write_checked`)."""
+        lock = self._lock
+        lock.acquire()  # not ``with``: twice the cost, on every message
+        try:
+            channel = self._channels.get(topic)
+            writer = self._fast
+            if (
+                channel is None
+                or writer is None
+                or data.__class__ is not bytes
+                or log_time_ns.__class__ is not int
+            ):
+                self._write_checked(topic, log_time_ns, data, publish_time_ns, sequence)
+                return
+            writer.add_message(
+                channel,
+                log_time_ns,
+                log_time_ns if publish_time_ns is None else publish_time_ns,
+                data,
+                sequence,
+            )
+        finally:
+            lock.release()
+
+    def _write_checked(
+        self,
+        topic: str,
+        log_time_ns: Any,
+        data: Any,
+        publish_time_ns: Any,
+        sequence: int | None,
+    ) -> None:
+        """:meth:`write_raw` with every argument checked and converted (lock held)."""
+        writer = self._require_started("write")
+        channel = self._channels.get(topic)
+        if channel is None:
+            raise UnknownTopicError(topic)
+        log_t = checked_uint("log_time_ns", log_time_ns, 64, " ns")
+        pub_t = log_t if publish_time_ns is None else publish_time_ns
+        writer.add_message(channel, log_t, pub_t, bytes(data), sequence)
+        if self.first_log_time_ns is None:
+            self.first_log_time_ns = log_t
+            self._fast = writer
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far."""
+        with self._lock:
+            writer = self._writer
+            return writer.message_count if writer is not None else self._message_count
 
     @property
     def size_bytes(self) -> int:
         """The file's size so far: bytes handed to the stream plus the uncompressed size
-        of the open chunk's messages (an overestimate once compressed), without the
-        summary that :meth:`finish` adds."""
-        with self._lock:
-            return self._last_tell - self._start_offset + self._pending_bytes
+        of the open chunk's records (an overestimate once compressed), without the
+        summary that :meth:`finish` adds (with it, once finished). Read without the lock
+        (a rotating recorder asks before every message): while another thread writes,
+        an estimate."""
+        writer = self._writer
+        return writer.size_bytes if writer is not None else self._size_bytes
 
     def __repr__(self) -> str:
         where = str(self.path) if self.path is not None else "<stream>"

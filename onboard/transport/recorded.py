@@ -29,7 +29,9 @@ Times: a sent message is logged at the transport clock's time of sending (its pu
 time too, unless an :class:`~onboard.messages.envelope.Envelope` was given: then its
 stamp); a received one at its reception time (``Received.received_ns``), with the
 sender's stamp as publish time when it was accepted. A message received by several
-matching subscriptions is recorded once per subscription. The recorder's lifecycle
+matching subscriptions is recorded once per subscription. A key's channel is
+registered by its first message; the others only look its topic up, the recording of
+every accepted message being on the daemon's hot path. The recorder's lifecycle
 belongs to the caller: this wrapper neither starts nor finishes it; it is thread-safe,
 and a failure to record is logged and counted (:attr:`RecordedTransport.
 recording_errors`) but never stops a message.
@@ -109,6 +111,11 @@ def rejected_topic(key: str) -> str:
     return f"/rejected/{key}"
 
 
+# The topic of each outcome, and the direction it records.
+_TOPIC_OF = {"sent": out_topic, "accepted": in_topic, "rejected": rejected_topic}
+_DIRECTION_OF = {"sent": "out", "accepted": "in", "rejected": "in"}
+
+
 def _clean(text: str, limit: int) -> str:
     text = "".join(c if c.isprintable() else " " for c in text)
     return text if len(text) <= limit else text[: limit - 3] + "..."
@@ -131,6 +138,12 @@ class RecordedTransport:
         self.rejections_per_key_s = rejections_per_key_s
         self._window: dict[str, tuple[int, int, int]] = {}  # key: (second, recorded, dropped)
         self.rejections_suppressed = 0
+        # Per outcome, key -> topic of the keys whose channel is registered: the path of
+        # every message then costs a dict look-up, not a topic to build and a registration
+        # to check (a recorder never forgets a channel; a rotating one carries it on).
+        self._topics: dict[str, dict[str, str]] = {outcome: {} for outcome in _TOPIC_OF}
+        self._sent_topics = self._topics["sent"]
+        self._accepted_topics = self._topics["accepted"]
 
     @property
     def recording_errors(self) -> int:
@@ -202,7 +215,11 @@ class RecordedTransport:
             data, stamp = self.inner.seal(key, message), None
         now = self.clock.now_ns()
         pub_t = now if stamp is None else stamp
-        self._guarded(self._record, out_topic(key), key, "out", "sent", now, data, pub_t)
+        try:
+            topic = self._sent_topics.get(key) or self._registered(key, "sent")
+            self.recorder.write_raw(topic, now, data, publish_time_ns=pub_t)
+        except Exception:  # recording must never stop the traffic it records
+            self._failed()
         return self.inner.publish(key, data)
 
     def subscribe(
@@ -219,9 +236,10 @@ class RecordedTransport:
         with :meth:`record_accepted` — when it processes them, so that the recording
         holds them in the order they were acted on (a daemon that queues its input)."""
 
+        record = self.record_accepted
+
         def accepted(msg: Received) -> None:
-            if record_accepted:
-                self.record_accepted(msg)
+            record(msg)
             callback(msg)
 
         def rejected(msg: Rejected) -> None:
@@ -230,21 +248,21 @@ class RecordedTransport:
                 on_reject(msg)
 
         return self.inner.subscribe(
-            key_expr, accepted, on_reject=rejected, max_rate_per_s=max_rate_per_s
+            key_expr,
+            accepted if record_accepted else callback,
+            on_reject=rejected,
+            max_rate_per_s=max_rate_per_s,
         )
 
     def record_accepted(self, msg: Received) -> None:
         """Record an accepted message on ``/in/<key>`` (see :meth:`subscribe`)."""
-        self._guarded(
-            self._record,
-            in_topic(msg.key),
-            msg.key,
-            "in",
-            "accepted",
-            msg.received_ns,
-            msg.data,
-            msg.envelope.stamp_ns,
-        )
+        try:
+            topic = self._accepted_topics.get(msg.key) or self._registered(msg.key, "accepted")
+            self.recorder.write_raw(
+                topic, msg.received_ns, msg.data, publish_time_ns=msg.envelope.stamp_ns
+            )
+        except Exception:  # recording must never stop the traffic it records
+            self._failed()
 
     def record_rejection(self, msg: Rejected) -> None:
         """Record a message refused after the transport accepted it (by the receiver's
@@ -271,9 +289,13 @@ class RecordedTransport:
         try:
             record(*args)
         except Exception:  # recording must never stop the traffic it records
-            with self._lock:
-                self._recording_errors += 1
-            _log.exception("recording failed on %s", self.node_id)
+            self._failed()
+
+    def _failed(self) -> None:
+        """Count and log the exception being handled: a message that was not recorded."""
+        with self._lock:
+            self._recording_errors += 1
+        _log.exception("recording failed on %s", self.node_id)
 
     def _record_liveliness(self, event: LivelinessEvent) -> None:
         change = LivelinessChange(key=_clean(event.key, 256), alive=event.alive)
@@ -285,19 +307,13 @@ class RecordedTransport:
         if not self.recorder.has_channel(topic):
             self.recorder.channel(topic, message_info(message_type).name, json_schema(message_type))
 
-    def _record(
-        self,
-        topic: str,
-        key: str,
-        direction: str,
-        outcome: str,
-        log_time_ns: int,
-        data: bytes,
-        publish_time_ns: int,
-    ) -> None:
+    def _registered(self, key: str, outcome: str) -> str:
+        """Register the channel of ``key``'s messages with ``outcome`` (``sent``,
+        ``accepted``, ``rejected``) unless the recorder has it; returns its topic."""
+        topic = _TOPIC_OF[outcome](key)
         with self._lock:
             if not self.recorder.has_channel(topic):
-                metadata = {"key": key, "direction": direction, "outcome": outcome}
+                metadata = {"key": key, "direction": _DIRECTION_OF[outcome], "outcome": outcome}
                 if outcome == "rejected":
                     self.recorder.channel(topic, "", None, encoding=RAW_ENCODING, metadata=metadata)
                 else:
@@ -307,7 +323,8 @@ class RecordedTransport:
                         name = message_info(body_type).name
                     schema = envelope_schema(body_type)
                     self.recorder.channel(topic, name, schema, metadata=metadata)
-            self.recorder.write_raw(topic, log_time_ns, data, publish_time_ns=publish_time_ns)
+            self._topics[outcome][key] = topic
+        return topic
 
     def _admit_rejection(self, key: str, t_ns: int) -> bool:
         """Whether this refusal is recorded verbatim (see ``rejections_per_key_s``)."""
@@ -345,6 +362,7 @@ class RecordedTransport:
         )
         t = msg.received_ns
         with self._lock:
-            self._record(rejected_topic(msg.key), msg.key, "in", "rejected", t, msg.data, t)
+            topic = self._topics["rejected"].get(msg.key) or self._registered(msg.key, "rejected")
+            self.recorder.write_raw(topic, t, msg.data, publish_time_ns=t)
             self._ensure(REJECTIONS_TOPIC, MessageRejected)
             self.recorder.write(REJECTIONS_TOPIC, t, to_payload(record))
