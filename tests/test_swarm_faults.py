@@ -105,7 +105,8 @@ def test_the_harness_catches_a_protocol_without_majorities():
     assert "two leaders of" in problem
     again = run_schedule(seed, machine_factory=WithoutMajority)
     assert again.failed and again.problems()[0] == problem
-    assert f"FAILED seed {seed}: {problem} (replay: onboard bench faults --replay {seed})" in report.text()
+    replay = f"(replay: onboard bench faults --replay {seed})"
+    assert f"FAILED seed {seed}: {problem} {replay}" in report.text()
 
 
 def test_the_harness_catches_a_robot_that_votes_twice_in_a_term():

@@ -849,7 +849,9 @@ class FaultReport:
         ]
         lines = [f"{k:<20}{v}" for k, v in rows]
         for seed, problem in self.failing[:20]:
-            lines.append(f"FAILED seed {seed}: {problem} (replay: onboard bench faults --replay {seed})")
+            lines.append(
+                f"FAILED seed {seed}: {problem} (replay: onboard bench faults --replay {seed})"
+            )
         return "\n".join(lines)
 
 
