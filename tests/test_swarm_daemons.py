@@ -41,7 +41,8 @@ class _Watch:
 
     def on_beat(self, msg) -> None:
         body = msg.body
-        if isinstance(body, SwarmHeartbeat):
+        robot = keys.parse(msg.key).robot_id
+        if isinstance(body, SwarmHeartbeat) and msg.envelope.sender == robot:
             with self.cond:
                 self.beats.append((keys.parse(msg.key).robot_id, body.term, self.sim_ns))
                 self.cond.notify_all()
@@ -134,3 +135,115 @@ def test_a_leader_killed_mid_push_is_replaced_within_two_leases_and_the_way_is_c
                 p.kill()
         sim.terminate()
         sim.wait(15)
+
+
+class _Flood(threading.Thread):
+    """Publishes, until stopped, leadership messages under another robot's key (a valid
+    heartbeat of a later term claiming to be epuck-03, on epuck-02's key) and garbage on
+    the swarm keys, through ``transport``, about ``rate`` a second."""
+
+    def __init__(self, transport, rate: float, now_ns) -> None:
+        super().__init__(daemon=True)
+        self.transport, self.period_s, self.now_ns = transport, 1.0 / rate, now_ns
+        self.stop = threading.Event()
+        self.sent = 0
+
+    def run(self) -> None:
+        from onboard.messages.envelope import Envelope, encode
+
+        spoofed_key = keys.swarm_key("epuck-02", SwarmHeartbeat)
+        seq = 0
+        while not self.stop.wait(self.period_s):
+            seq += 1
+            beat = SwarmHeartbeat("obs-spoofed", "", 7, seq, 1.0)
+            stamp = self.now_ns()  # the world's time: not refused as stale
+            self.transport.publish(spoofed_key, encode(Envelope("epuck-03", seq, stamp, beat)))
+            self.transport.publish(keys.swarm_key("epuck-01", SwarmHeartbeat), b"\x93garbage")
+            self.sent += 2
+
+
+@pytest.mark.slow
+def test_a_robot_joining_late_follows_the_working_leader_while_spoofed_messages_are_refused(
+    sim_hw_serve, tmp_path
+):
+    """Two of three members start; they elect a leader. The third starts while that
+    leader works: it disturbs nobody (the leader keeps term 1), follows, and all three
+    reach the goal. Meanwhile a peer floods heartbeats sent under another robot's key
+    and garbage: every daemon refuses them, and the swarm clears its way regardless."""
+    from onboard.daemon.replay import replay
+    from onboard.recording.reader import read_messages
+
+    sim, _err, port = sim_hw_serve(
+        [sys.executable, "-m", "sim_hw"],
+        ["--scenario", "two-boxes", "--robots", "3", "--lockstep", "--lockstep-timeout-s", "10",
+         "--wait-for-daemons", "2"],
+    )  # fmt: skip
+    monitor_port = free_loopback_port()
+    peer_ports = [free_loopback_port() for _ in ROBOTS]
+    watch = _Watch()
+    monitor = ZenohTransport(
+        ZenohConfig.loopback(monitor_port, (port,)), "monitor", clock=SystemClock()
+    ).open()
+    procs: dict[str, subprocess.Popen] = {}
+    flood = _Flood(monitor, rate=200.0, now_ns=lambda: watch.sim_ns)
+
+    def start(i: int) -> None:
+        rid = ROBOTS[i]
+        others = [p for j, p in enumerate(peer_ports) if j != i and ROBOTS[j] in procs]
+        cfg = _write_config(
+            tmp_path, rid, "two-boxes", (port, monitor_port, *others), 2.0,
+            listen=peer_ports[i], members=ROBOTS,
+        )  # fmt: skip
+        procs[rid] = subprocess.Popen(
+            [sys.executable, "-m", "onboard", "run", "--config", str(cfg)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+
+    try:
+        monitor.subscribe(keys.SIM_CLOCK, watch.on_clock)
+        monitor.subscribe(keys.all_robots(keys.Topic.STATUS), watch.on_status)
+        monitor.subscribe(keys.all_swarm(), watch.on_beat)
+        start(0)
+        start(1)
+        flood.start()
+        first = watch.wait(lambda: watch.beats[0] if watch.beats else None, "a first leader")
+        leader, term = first[0], first[1]
+        assert leader in ROBOTS[:2] and term == 1
+        start(2)  # the late one: connects to both running daemons
+        late = ROBOTS[2]
+
+        def all_arrived():
+            return all(
+                (s := watch.status.get(r)) is not None
+                and s.at_goal
+                and s.state in (DaemonState.CLEARED, DaemonState.IDLE)
+                for r in ROBOTS
+            )
+
+        watch.wait(all_arrived, "all three at their goal")
+        with watch.cond:
+            beats = list(watch.beats)
+        assert {(r, t) for r, t, _ in beats} == {(leader, 1)}  # one leader, one term
+        assert watch.status[late].pushes == 0
+    finally:
+        flood.stop.set()
+        flood.join(5)
+        monitor.close()
+        for p in procs.values():
+            if p.poll() is None:
+                p.terminate()
+        for p in procs.values():
+            try:
+                p.wait(15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        sim.terminate()
+        sim.wait(15)
+    assert flood.sent > 100
+    for rid in ROBOTS:
+        files = sorted((tmp_path / "state" / rid / "recordings").glob("*.mcap"))
+        refused = [m.payload["error"] for m in read_messages(files[0], ["/rejections"])]
+        assert "ForeignSenderError" in refused and "DecodeError" in refused, (rid, set(refused))
+        report = replay(files)
+        assert report.identical, (rid, report.first_difference)
