@@ -43,6 +43,15 @@ their own way again. A leader that loses its lease stops pushing and is blocked 
 The protocol's messages are inputs like any other (recorded, replayed); its state is
 persisted through ``save_swarm`` before any vote is sent.
 
+**Shared observations** (in a swarm): each daemon relays the object map its own
+object-SLAM gives it (``onboard/<id>/observed``, at most ``_RELAY_PERIOD_S`` apart), and
+fuses its peers' relays into its own map like its own observations, with their
+covariances. Observations, not estimates, are shared: a fused estimate already holds
+the observations of whoever fused it, so fusing peers' estimates would count them again
+(one's own ones included, when they come back through a peer); a robot relays only
+what its own object-SLAM saw, and never a relay, so each observation is fused once in
+each map.
+
 **Shared experience** (in a swarm): the robot that cleared an obstruction publishes each
 memory it gained (``ExperienceShare`` on ``onboard/<id>/experience``); a member that
 hears one checks it as the memory file's reader would (the RRV dimensions of its model,
@@ -115,6 +124,7 @@ _MAX_BACKOFFS = 3  # reversals out of a pocket before the way counts as blocked
 _BACKOFF_S = 1.0
 _BACKOFF_SPEED_FRACTION = 0.3
 _MAPS_TO_START = 2
+_RELAY_PERIOD_S = 0.2  # a robot relays its own object map at most 5 times a second
 
 
 class Outputs(Protocol):
@@ -213,6 +223,8 @@ class DaemonLogic:
         self._save_swarm = save_swarm
         self._restored_swarm = restored_swarm
         self._obstruction: str | None = None  # the obstruction this robot is blocked by
+        self._last_relay_ns: int | None = None
+        self.peer_maps = 0  # peers' relayed observations fused
 
     # -- inputs ---------------------------------------------------------------------------
     def on_message(self, key: str, envelope: Envelope, received_ns: int) -> None:
@@ -239,6 +251,14 @@ class DaemonLogic:
         if isinstance(body, ExperienceShare):
             if self.members and parsed.robot_id != self.robot_id:
                 self._on_shared(key, envelope.sender, body, t)
+            return
+        if parsed.topic is keys.Topic.OBSERVED:
+            if self.members and parsed.robot_id != self.robot_id:
+                if envelope.sender != parsed.robot_id:
+                    why = f"sent by {envelope.sender}, not {parsed.robot_id}"
+                    self.out.reject(key, t, OtherRobotError(key, why))
+                elif parsed.robot_id in self.members:
+                    self._on_map(key, body, t, own=False)
             return
         if parsed.robot_id != self.robot_id:
             self.out.reject(key, t, OtherRobotError(key, f"not for {self.robot_id}"))
@@ -470,7 +490,7 @@ class DaemonLogic:
         ):
             self._control()
 
-    def _on_map(self, key: str, m: ObjectMap, t_ns: int) -> None:
+    def _on_map(self, key: str, m: ObjectMap, t_ns: int, *, own: bool = True) -> None:
         known: list[MappedObject] = []
         for o in m.objects:
             if o.catalogue_id not in self.models:
@@ -479,7 +499,22 @@ class DaemonLogic:
                 continue
             known.append(o)
         self.tracker.observe(ObjectMap(tuple(known)), t_ns / _NS)
+        if not own:
+            self.peer_maps += 1
+            return
         self._maps += 1
+        if (
+            self.members
+            and known
+            and (
+                self._last_relay_ns is None
+                or t_ns - self._last_relay_ns >= ns_from_s(_RELAY_PERIOD_S)
+            )
+        ):
+            self._last_relay_ns = t_ns
+            self.out.publish(
+                keys.robot_key(self.robot_id, keys.Topic.OBSERVED), ObjectMap(tuple(known))
+            )
 
     # -- the control tick -----------------------------------------------------------------
     @property

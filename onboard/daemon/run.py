@@ -245,6 +245,7 @@ class Daemon:
         if self.logic.members:
             subscribe(keys.all_swarm())
             subscribe(keys.all_robots(keys.Topic.EXPERIENCE))
+            subscribe(keys.all_robots(keys.Topic.OBSERVED))
             self._handles.append(
                 self.transport.subscribe_liveliness(
                     keys.all_robots(keys.Topic.ALIVE), self._enqueue, history=True

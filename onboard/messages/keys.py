@@ -20,6 +20,7 @@ onboard/<id>/swarm/heartbeat  SwarmHeartbeat     the robot's daemon    every dae
 onboard/<id>/swarm/ack        SwarmAck           the robot's daemon    every daemon
 onboard/<id>/swarm/closed     SwarmClosed        the robot's daemon    every daemon
 onboard/<id>/experience       ExperienceShare    the robot's daemon    every daemon
+onboard/<id>/observed         ObjectMap          the robot's daemon    every daemon
 sim/clock                     SimClockTick       the emulated world    every node on sim time
 sim/alive                     liveliness token   the emulated world    daemons, onboard demo
 ============================  =================  ====================  ===========================
@@ -127,6 +128,7 @@ class Topic(enum.Enum):
     SWARM_ACK = "swarm/ack"
     SWARM_CLOSED = "swarm/closed"
     EXPERIENCE = "experience"
+    OBSERVED = "observed"
 
 
 @dataclass(frozen=True)
@@ -195,6 +197,13 @@ KEYS: tuple[KeySpec, ...] = (
         "the robot's daemon",
         "every daemon",
         Topic.EXPERIENCE,
+    ),
+    KeySpec(
+        "onboard/<robot_id>/observed",
+        ObjectMap,
+        "the robot's daemon",
+        "every daemon",
+        Topic.OBSERVED,
     ),
     KeySpec(SIM_CLOCK, SimClockTick, "the emulated world", "every node on sim time"),
     KeySpec(SIM_ALIVE, None, "the emulated world", "daemons, onboard demo"),
