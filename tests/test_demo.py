@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -69,3 +70,7 @@ def test_three_robots_elect_one_leader_that_clears_and_every_recording_replays(
         report = replay(recordings)
         assert report.identical, (rid, report.first_difference)
     assert leaders == {(pushers[0], 1)}
+    timeline = Path(doc["timeline"]).read_text().splitlines()[1:]
+    times = [float(line.split(" s ")[0]) for line in timeline]
+    assert times == sorted(times) and {line.split()[2] for line in timeline} == set(per)
+    assert any("swarm_leader" in line for line in timeline)

@@ -143,6 +143,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             )
             for f in result.files.get(rid, []):
                 print(f"    {f}")
+        if result.timeline:
+            print(f"  every daemon's decisions in sim-time order: {result.timeline}")
         sys.stdout.flush()
     return 0 if result.cleared else 1
 

@@ -59,6 +59,7 @@ class DemoResult:
     sim_s: float = 0.0
     per_robot: dict[str, dict[str, Any]] = field(default_factory=dict)
     files: dict[str, list[str]] = field(default_factory=dict)
+    timeline: str | None = None  # several robots: every daemon's decisions, merged
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -261,6 +262,7 @@ def run_demo(
         monitor.close()
         summary = _stop(children)
     del summary  # the world ran on after the daemons stopped: its time is not the run's
+    merged: list[tuple[int, str, str, dict[str, Any]]] = []
     for rid in ids:
         run_files = _last_run(sorted(_recordings(out_dir, rid) - existing[rid]))
         result.files[rid] = [str(f) for f in run_files]
@@ -276,7 +278,27 @@ def run_demo(
             result.sim_s = max(result.sim_s, result.per_robot[rid]["sim_s"])
         planned = sum(len(d["actions"]) for d in log.of("plan"))
         result.per_robot[rid]["pushes_planned"] = planned
+        merged.extend((t, rid, kind, doc) for t, kind, doc in log.decisions)
+    if len(ids) > 1 and merged:
+        result.timeline = str(_write_timeline(out_dir / "timeline.txt", merged))
     return result
+
+
+def _write_timeline(path: Path, merged: list[tuple[int, str, str, dict[str, Any]]]) -> Path:
+    """Every daemon's decisions in one file, in sim-time order (ties: robot, then each
+    daemon's own order), one line each as the daemons print them."""
+    from onboard.daemon.run import _describe
+
+    order = {id(e): i for i, e in enumerate(merged)}
+    rows = sorted(merged, key=lambda e: (e[0], e[1], order[id(e)]))
+    t0 = rows[0][0]
+    lines = [
+        f"{(t - t0) / 1e9:9.2f} s  {rid}  {_describe(kind, doc)}" for t, rid, kind, doc in rows
+    ]
+    path.write_text(
+        "# sim time since the first decision, robot, decision\n" + "\n".join(lines) + "\n"
+    )
+    return path
 
 
 def _arrived(st: DaemonStatus) -> bool:
