@@ -551,48 +551,7 @@ def replay_pushes(
     ``settle_s`` and removes the robot. Objects stay where they came to rest; the
     utility is measured on their footprints.
     """
-    import pybullet as p
-
-    from onboard.epuck import build_epuck, drive
-    from onboard.obstruction.world import build_scene
-    from onboard.physics import PhysicsWorld
-
-    ev = UtilityEvaluator(scene.arena, robot.width_m)
-    starts = [(r.x_m, r.y_m) for r in scene.robots] or [
-        ((scene.arena.start[0] + scene.arena.start[1]) / 2, 0.0)
-    ]
-    with PhysicsWorld() as world:
-        c = world.client_id
-        built = build_scene(world, scene, robot=robot, with_robots=False)
-
-        def current() -> ObstructionScene:
-            objs = []
-            for o, body in zip(scene.objects, built.object_ids, strict=True):
-                pos, q = p.getBasePositionAndOrientation(body, physicsClientId=c)
-                objs.append(PlacedObject(o.spec, tuple(pos), tuple(q)))
-            return scene.with_objects(objs)
-
-        now = current()
-        scores = [ev.widest_path(now.footprints(), with_path=False).score]
-        reach, clear = [], []
-        for push in pushes:
-            prints = now.footprints()
-            reach.append(any(ev.reachable(prints, s, (push.x_m, push.y_m)) for s in starts))
-            disc = _disc(robot.body_radius_m) + np.array([push.x_m, push.y_m])
-            clear.append(min((_separation_m(disc, f) for f in prints), default=math.inf))
-            bot = build_epuck(c, robot, (push.x_m, push.y_m), push.yaw_rad)
-            drive(bot, robot.max_wheel_rad_s, robot.max_wheel_rad_s)
-            world.step(world.steps_for(push.duration_s))
-            drive(bot, 0.0, 0.0)
-            world.step(world.steps_for(settle_s))
-            p.removeBody(bot.body_id, physicsClientId=c)
-            now = current()
-            scores.append(ev.widest_path(now.footprints(), with_path=False).score)
-    moved = tuple(
-        float(math.hypot(a.position_m[0] - b.position_m[0], a.position_m[1] - b.position_m[1]))
-        for a, b in zip(scene.objects, now.objects, strict=True)
-    )
-    return ReplayOutput(tuple(scores), tuple(reach), tuple(clear), moved, now)
+    return replay_joint_pushes(scene, [(q,) for q in pushes], robot=robot, settle_s=settle_s)
 
 
 def replay_joint_pushes(
@@ -615,7 +574,9 @@ def replay_joint_pushes(
     from onboard.physics import PhysicsWorld
 
     ev = UtilityEvaluator(scene.arena, robot.width_m)
-    starts = [(r.x_m, r.y_m) for r in scene.robots]
+    starts = [(r.x_m, r.y_m) for r in scene.robots] or [
+        ((scene.arena.start[0] + scene.arena.start[1]) / 2, 0.0)
+    ]
     with PhysicsWorld() as world:
         c = world.client_id
         built = build_scene(world, scene, robot=robot, with_robots=False)

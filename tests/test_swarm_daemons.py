@@ -62,36 +62,78 @@ class _Watch:
             return found
 
 
+class _Swarm:
+    """``sim-hw serve`` (lockstep, waiting for ``wait_for`` daemons) and a monitor peer
+    that watches statuses, heartbeats and the sim clock; :meth:`start` starts member i's
+    ``onboard run``, connected to the world, the monitor and the running members. Ends
+    every process on exit."""
+
+    def __init__(self, sim_hw_serve, tmp_path, wait_for: int) -> None:
+        self.sim, _err, self.port = sim_hw_serve(
+            [sys.executable, "-m", "sim_hw"],
+            ["--scenario", "two-boxes", "--robots", "3", "--lockstep", "--lockstep-timeout-s",
+             "10", "--wait-for-daemons", str(wait_for)],
+        )  # fmt: skip
+        self.tmp_path = tmp_path
+        self.monitor_port = free_loopback_port()
+        self.peer_ports = [free_loopback_port() for _ in ROBOTS]
+        self.watch = _Watch()
+        self.monitor = ZenohTransport(
+            ZenohConfig.loopback(self.monitor_port, (self.port,)), "monitor", clock=SystemClock()
+        ).open()
+        self.procs: dict[str, subprocess.Popen] = {}
+        w = self.watch
+        self.monitor.subscribe(keys.SIM_CLOCK, w.on_clock)
+        self.monitor.subscribe(keys.all_robots(keys.Topic.STATUS), w.on_status)
+        self.monitor.subscribe(keys.all_swarm(), w.on_beat)
+
+    def start(self, i: int) -> None:
+        rid = ROBOTS[i]
+        others = [p for j, p in enumerate(self.peer_ports) if ROBOTS[j] in self.procs]
+        cfg = _write_config(
+            self.tmp_path, rid, "two-boxes", (self.port, self.monitor_port, *others), 2.0,
+            listen=self.peer_ports[i], members=ROBOTS,
+        )  # fmt: skip
+        self.procs[rid] = subprocess.Popen(
+            [sys.executable, "-m", "onboard", "run", "--config", str(cfg)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+
+    def arrived(self, robots) -> bool:
+        """Whether every robot of ``robots`` is at its goal with the way open."""
+        return all(
+            (s := self.watch.status.get(r)) is not None
+            and s.at_goal
+            and s.state in (DaemonState.CLEARED, DaemonState.IDLE)
+            for r in robots
+        )
+
+    def __enter__(self) -> _Swarm:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.monitor.close()
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.terminate()
+        for p in self.procs.values():
+            try:
+                p.wait(15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        self.sim.terminate()
+        self.sim.wait(15)
+
+
 @pytest.mark.slow
 def test_a_leader_killed_mid_push_is_replaced_within_two_leases_and_the_way_is_cleared(
     sim_hw_serve, tmp_path
 ):
-    sim, _err, port = sim_hw_serve(
-        [sys.executable, "-m", "sim_hw"],
-        ["--scenario", "two-boxes", "--robots", "3", "--lockstep", "--lockstep-timeout-s", "10",
-         "--wait-for-daemons", "3"],
-    )  # fmt: skip
-    monitor_port = free_loopback_port()
-    peer_ports = [free_loopback_port() for _ in ROBOTS]
-    watch = _Watch()
-    monitor = ZenohTransport(
-        ZenohConfig.loopback(monitor_port, (port,)), "monitor", clock=SystemClock()
-    ).open()
-    procs: dict[str, subprocess.Popen] = {}
-    try:
-        monitor.subscribe(keys.SIM_CLOCK, watch.on_clock)
-        monitor.subscribe(keys.all_robots(keys.Topic.STATUS), watch.on_status)
-        monitor.subscribe(keys.all_swarm(), watch.on_beat)
-        for i, rid in enumerate(ROBOTS):
-            cfg = _write_config(
-                tmp_path, rid, "two-boxes", (port, monitor_port, *peer_ports[:i]), 2.0,
-                listen=peer_ports[i], members=ROBOTS,
-            )  # fmt: skip
-            procs[rid] = subprocess.Popen(
-                [sys.executable, "-m", "onboard", "run", "--config", str(cfg)],
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-            )
+    with _Swarm(sim_hw_serve, tmp_path, wait_for=3) as swarm:
+        watch = swarm.watch
+        for i in range(len(ROBOTS)):
+            swarm.start(i)
 
         def pushing_leader():
             for rid, term, _ in reversed(watch.beats):
@@ -101,8 +143,8 @@ def test_a_leader_killed_mid_push_is_replaced_within_two_leases_and_the_way_is_c
             return None
 
         leader, term = watch.wait(pushing_leader, "a leader pushing")
-        procs[leader].send_signal(signal.SIGKILL)
-        procs[leader].wait(10)
+        swarm.procs[leader].send_signal(signal.SIGKILL)
+        swarm.procs[leader].wait(10)
         with watch.cond:
             killed_ns = watch.sim_ns
 
@@ -112,29 +154,9 @@ def test_a_leader_killed_mid_push_is_replaced_within_two_leases_and_the_way_is_c
         successor, _new_term, at_ns = watch.wait(new_leader, "a new leader")
         assert (at_ns - killed_ns) / 1e9 <= 2 * LEASE_S
         survivors = [r for r in ROBOTS if r != leader]
-
-        def arrived():
-            sts = [watch.status.get(r) for r in survivors]
-            return all(
-                s is not None and s.at_goal and s.state in (DaemonState.CLEARED, DaemonState.IDLE)
-                for s in sts
-            )
-
-        watch.wait(arrived, "the survivors at their goal")
+        watch.wait(lambda: swarm.arrived(survivors), "the survivors at their goal")
         assert watch.status[successor].state is DaemonState.CLEARED
-        assert all(procs[r].poll() is None for r in survivors)
-    finally:
-        monitor.close()
-        for p in procs.values():
-            if p.poll() is None:
-                p.terminate()
-        for p in procs.values():
-            try:
-                p.wait(15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        sim.terminate()
-        sim.wait(15)
+        assert all(swarm.procs[r].poll() is None for r in survivors)
 
 
 class _Flood(threading.Thread):
@@ -173,73 +195,25 @@ def test_a_robot_joining_late_follows_the_working_leader_while_spoofed_messages_
     from onboard.daemon.replay import replay
     from onboard.recording.reader import read_messages
 
-    sim, _err, port = sim_hw_serve(
-        [sys.executable, "-m", "sim_hw"],
-        ["--scenario", "two-boxes", "--robots", "3", "--lockstep", "--lockstep-timeout-s", "10",
-         "--wait-for-daemons", "2"],
-    )  # fmt: skip
-    monitor_port = free_loopback_port()
-    peer_ports = [free_loopback_port() for _ in ROBOTS]
-    watch = _Watch()
-    monitor = ZenohTransport(
-        ZenohConfig.loopback(monitor_port, (port,)), "monitor", clock=SystemClock()
-    ).open()
-    procs: dict[str, subprocess.Popen] = {}
-    flood = _Flood(monitor, rate=200.0, now_ns=lambda: watch.sim_ns)
-
-    def start(i: int) -> None:
-        rid = ROBOTS[i]
-        others = [p for j, p in enumerate(peer_ports) if j != i and ROBOTS[j] in procs]
-        cfg = _write_config(
-            tmp_path, rid, "two-boxes", (port, monitor_port, *others), 2.0,
-            listen=peer_ports[i], members=ROBOTS,
-        )  # fmt: skip
-        procs[rid] = subprocess.Popen(
-            [sys.executable, "-m", "onboard", "run", "--config", str(cfg)],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-
-    try:
-        monitor.subscribe(keys.SIM_CLOCK, watch.on_clock)
-        monitor.subscribe(keys.all_robots(keys.Topic.STATUS), watch.on_status)
-        monitor.subscribe(keys.all_swarm(), watch.on_beat)
-        start(0)
-        start(1)
-        flood.start()
-        first = watch.wait(lambda: watch.beats[0] if watch.beats else None, "a first leader")
-        leader, term = first[0], first[1]
-        assert leader in ROBOTS[:2] and term == 1
-        start(2)  # the late one: connects to both running daemons
-        late = ROBOTS[2]
-
-        def all_arrived():
-            return all(
-                (s := watch.status.get(r)) is not None
-                and s.at_goal
-                and s.state in (DaemonState.CLEARED, DaemonState.IDLE)
-                for r in ROBOTS
-            )
-
-        watch.wait(all_arrived, "all three at their goal")
-        with watch.cond:
-            beats = list(watch.beats)
-        assert {(r, t) for r, t, _ in beats} == {(leader, 1)}  # one leader, one term
-        assert watch.status[late].pushes == 0
-    finally:
-        flood.stop.set()
-        flood.join(5)
-        monitor.close()
-        for p in procs.values():
-            if p.poll() is None:
-                p.terminate()
-        for p in procs.values():
-            try:
-                p.wait(15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        sim.terminate()
-        sim.wait(15)
+    with _Swarm(sim_hw_serve, tmp_path, wait_for=2) as swarm:
+        watch = swarm.watch
+        flood = _Flood(swarm.monitor, rate=200.0, now_ns=lambda: watch.sim_ns)
+        try:
+            swarm.start(0)
+            swarm.start(1)
+            flood.start()
+            first = watch.wait(lambda: watch.beats[0] if watch.beats else None, "a leader")
+            leader, term = first[0], first[1]
+            assert leader in ROBOTS[:2] and term == 1
+            swarm.start(2)  # the late one: connects to both running daemons
+            watch.wait(lambda: swarm.arrived(ROBOTS), "all three at their goal")
+            with watch.cond:
+                beats = list(watch.beats)
+            assert {(r, t) for r, t, _ in beats} == {(leader, 1)}  # one leader, one term
+            assert watch.status[ROBOTS[2]].pushes == 0
+        finally:
+            flood.stop.set()
+            flood.join(5)
     assert flood.sent > 100
     for rid in ROBOTS:
         files = sorted((tmp_path / "state" / rid / "recordings").glob("*.mcap"))
