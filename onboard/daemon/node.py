@@ -224,6 +224,7 @@ class DaemonLogic:
         self._restored_swarm = restored_swarm
         self._obstruction: str | None = None  # the obstruction this robot is blocked by
         self._last_relay_ns: int | None = None
+        self._last_way_check_ns: int | None = None
         self.peer_maps = 0  # peers' relayed observations fused
 
     # -- inputs ---------------------------------------------------------------------------
@@ -280,7 +281,13 @@ class DaemonLogic:
         robot = keys.parse(key).robot_id
         if robot is not None:
             t = received_ns if self.now_ns is None else self.now_ns
-            self._swarm(t).on_liveliness(robot, alive, t)
+            sw = self._swarm(t)
+            sw.on_liveliness(robot, alive, t)
+            oid = self._obstruction
+            if alive and robot != self.robot_id and oid is not None and sw.holds_lease(oid, t):
+                # A member that starts late has missed the report: without the map it
+                # could not tell this obstruction from its own, and would report it anew.
+                sw.report(oid, self._mapped(), t)
 
     def _swarm(self, now_ns: int) -> Leadership:
         if self.leadership is None:
@@ -417,7 +424,7 @@ class DaemonLogic:
                 return
             oid = None
         joined = self._shared_obstruction(sw)
-        if oid is not None and joined is not None and joined < oid:
+        if oid is not None and joined is not None and self._ranks_before(sw, joined, oid):
             # Two robots reported one obstruction under two names (their maps held
             # different objects): every robot goes with the lowest id, and this one is
             # closed, so that its leader, if it has one, stops acting on it.
@@ -435,6 +442,21 @@ class DaemonLogic:
             self._start_plan()
             return
         self.hw.set_wheel_speeds(0, 0)
+        last = self._last_way_check_ns
+        if last is None or now - last >= ns_from_s(_BLOCKAGE_CHECK_S):
+            # A follower judges its own way now and then: the leader's pushes may open
+            # it before the obstruction is closed, or nobody may be acting on a name
+            # this robot alone gave it.
+            self._last_way_check_ns = now
+            self._utility = u = self._way_utility()
+            if u >= 1.0:
+                self.out.decide("way_open", now, {"obstruction": oid, "utility": round(u, 4)})
+                self._obstruction = None
+                self._set_state(
+                    DaemonState.CLEARED if self.pushes else DaemonState.IDLE,
+                    f"the way is open (utility {u:.2f}) while following {oid}",
+                )
+                return
         view = sw.view(oid)
         leader = view.leader if view is not None else None
         detail = f"{oid}: following {leader}" if leader else f"{oid}: electing a leader"
@@ -443,16 +465,31 @@ class DaemonLogic:
             self._maybe_status(force=True)
 
     def _shared_obstruction(self, sw: Leadership) -> str | None:
-        """The lowest id of the open obstructions whose reported map shares an object
-        with this robot's map (None: none does)."""
+        """Of the open obstructions whose reported map shares an object with this
+        robot's map, the one to go with: one whose leader is known before one without
+        (a working leader is not disturbed by a new name of its obstruction), then the
+        lowest id; None when none does."""
         mine = {e.object_id for e in self.tracker.estimates(self.now_s)}
         closed = set(sw.closed)
-        ids = []
-        for oid in sw.views():
+        best: tuple[bool, str] | None = None
+        for oid, view in sw.views().items():
             ob = sw.obstruction(oid)
-            if oid not in closed and ob is not None and mine & {o.object_id for o in ob.objects}:
-                ids.append(oid)
-        return min(ids) if ids else None
+            if oid in closed or ob is None or not mine & {o.object_id for o in ob.objects}:
+                continue
+            rank = (view.leader is None, oid)
+            if best is None or rank < best:
+                best = rank
+        return None if best is None else best[1]
+
+    def _ranks_before(self, sw: Leadership, a: str, b: str) -> bool:
+        """Whether obstruction ``a`` is the one to go with rather than ``b`` (as in
+        :meth:`_shared_obstruction`)."""
+
+        def rank(oid: str) -> tuple[bool, str]:
+            view = sw.view(oid)
+            return (view is None or view.leader is None, oid)
+
+        return rank(a) < rank(b)
 
     def _leads(self) -> bool:
         """Whether this robot may act on its obstruction: always alone; in a swarm, only
@@ -461,7 +498,7 @@ class DaemonLogic:
             return True
         sw = self._swarm(self._t())
         joined = self._shared_obstruction(sw)
-        if joined is not None and joined < self._obstruction:
+        if joined is not None and self._ranks_before(sw, joined, self._obstruction):
             return False  # another name of this obstruction: blocked again, it merges them
         return sw.holds_lease(self._obstruction, self._t())
 
