@@ -73,4 +73,4 @@ def test_three_robots_elect_one_leader_that_clears_and_every_recording_replays(
     timeline = Path(doc["timeline"]).read_text().splitlines()[1:]
     times = [float(line.split(" s ")[0]) for line in timeline]
     assert times == sorted(times) and {line.split()[2] for line in timeline} == set(per)
-    assert any("swarm_leader" in line for line in timeline)
+    assert any(" leads obs-" in line and "in term 1" in line for line in timeline)

@@ -561,7 +561,42 @@ def _describe(kind: str, doc: dict[str, Any]) -> str:
         )
     if kind == "ready":
         return f"ready in {doc['in_s']} s"
-    return f"{kind}: {json.dumps(doc)[:200]}"
+    swarm = _describe_swarm(kind, doc)
+    return swarm if swarm is not None else f"{kind}: {json.dumps(doc)[:200]}"
+
+
+def _describe_swarm(kind: str, doc: dict[str, Any]) -> str | None:
+    """The leadership and sharing decisions, as a person reads them (None: not one)."""
+    g = doc.get
+    if kind == "swarm_report":
+        return f"{g('reporter')} reports obstruction {g('obstruction')} ({g('objects')} objects)"
+    if kind == "swarm_bid":
+        own = " (own bid)" if "term" in doc else ""
+        return f"{g('robot')} bids q={g('bid')} for {g('obstruction')}{own}"
+    if kind == "swarm_leader":
+        how = (
+            "elected with the votes of " + ", ".join(g("votes") or [])
+            if g("how") == "elected"
+            else "heard from its heartbeat"
+        )
+        return f"{g('leader')} leads {g('obstruction')} in term {g('term')} (bid {g('bid')}; {how})"
+    if kind == "swarm_step_down":
+        return f"steps down from {g('obstruction')} term {g('term')}: {g('why')}"
+    if kind == "swarm_closed":
+        return f"{g('obstruction')} closed by {g('by')}"
+    if kind == "obstruction_joined":
+        return f"joins obstruction {g('obstruction')}, reported by another robot"
+    if kind == "obstruction_merged":
+        return f"obstruction {g('from')} is {g('into')}: merged"
+    if kind == "memory_shared":
+        return f"shares memory {g('memory_id')} learnt on {g('obstruction')}"
+    if kind == "memory_received":
+        return f"memory {g('memory_id')} from {g('from')}: {g('outcome')} ({g('memories')} held)"
+    if kind == "lease_lost":
+        return f"lost the lease of {g('obstruction')}: stops pushing"
+    if kind == "way_open":
+        return f"its own way is open (utility {g('utility')}) while following {g('obstruction')}"
+    return None
 
 
 def run_daemon(config: DaemonConfig) -> int:
