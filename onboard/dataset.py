@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from onboard.errors import OnboardError
-from onboard.manifest import count_in, finite_number, read_versioned_json
+from onboard.manifest import count_in, finite_number, read_versioned_json, write_text_atomic
 from onboard.messages.schemas import json_schema, message_info, to_payload
 from onboard.messages.types import BodyState, Contact, ProtocolRun, ProtocolRunGeometry
 from onboard.npz import ArraySpec, read_npz
@@ -131,12 +131,6 @@ class ObjectLog:
         )
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _csv(path: Path, header: list[str], data: np.ndarray, fmt: str | list[str]) -> None:
     np.savetxt(path, data, delimiter=",", header=",".join(header), comments="", fmt=fmt)
 
@@ -193,7 +187,7 @@ def write_object(
         "summary": summarise(result),
         **(extra or {}),
     }
-    _atomic_write_text(tmp / OBJECT_JSON, json.dumps(doc, indent=1))
+    write_text_atomic(tmp / OBJECT_JSON, json.dumps(doc, indent=1))
     if final.exists():
         shutil.rmtree(final)
     os.replace(tmp, final)

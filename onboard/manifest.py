@@ -6,20 +6,42 @@ Datasets (``manifest.json`` of ``sim-hw dataset``), recall models (``manifest.js
 ``format_version``; scene files are JSON without one. Reading any of them fails the same
 way everywhere — missing, a folder, unreadable, not UTF-8, not JSON, not the kind of
 document asked for, another version — with an error that names the file and says how to
-make a good one.
+make a good one. Writing one is :func:`write_text_atomic`: readers see the old file or
+the new one, never a part.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
 from onboard.errors import OnboardError
 
-__all__ = ["read_json", "read_versioned_json", "versioned_document"]
+__all__ = ["read_json", "read_versioned_json", "versioned_document", "write_text_atomic"]
+
+
+def write_text_atomic(path: str | Path, text: str, *, durable: bool = False) -> Path:
+    """Replace the file at ``path`` by ``text`` at once: written to a temporary file of
+    this process beside it, then renamed over it (on failure the temporary file is
+    removed and the OSError raised). ``durable`` also flushes it to the disk before the
+    rename, so that what a caller does next (a vote sent) never outlives it in a crash."""
+    p = Path(path)
+    tmp = p.with_name(f"{p.name}.tmp{os.getpid()}")
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            if durable:
+                f.flush()
+                os.fsync(f.fileno())
+        os.replace(tmp, p)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
+    return p
 
 
 def read_json(path: str | Path, *, error: type[OnboardError], kind: str, remedy: str) -> Any:

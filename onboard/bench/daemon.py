@@ -980,27 +980,21 @@ def _flood_variant(
         with flooding() as sent:
             threading.Event().wait(_FLOOD_ALONE_S)  # what the flood reaches with no search
         alone = flood_doc(sent, before)
+
+        def search_doc(r: Any) -> dict[str, Any]:
+            return {
+                "imagined_pushes": r.imagined_pushes,
+                "wall_s": round(r.wall_s, 4),
+                "pushes_per_s": round(r.imagined_pushes / r.wall_s, 3),
+            }
+
         for _ in range(runs):
-            r = session.plan(request)
-            quiet.append(
-                {
-                    "imagined_pushes": r.imagined_pushes,
-                    "wall_s": round(r.wall_s, 4),
-                    "pushes_per_s": round(r.imagined_pushes / r.wall_s, 3),
-                }
-            )
+            quiet.append(search_doc(session.plan(request)))
             tick()
             before = _counters(daemon)
             with flooding() as sent:
                 r = session.plan(request)
-            flooded.append(
-                {
-                    "imagined_pushes": r.imagined_pushes,
-                    "wall_s": round(r.wall_s, 4),
-                    "pushes_per_s": round(r.imagined_pushes / r.wall_s, 3),
-                    **flood_doc(sent, before),
-                }
-            )
+            flooded.append({**search_doc(r), **flood_doc(sent, before)})
             tick()
     q = _median([x["pushes_per_s"] for x in quiet])
     f = _median([x["pushes_per_s"] for x in flooded])

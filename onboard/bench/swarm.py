@@ -67,30 +67,24 @@ def _scene_for(scenario: str, robots: int, folder: Path) -> str:
     return str(path)
 
 
-def _decisions(path: str) -> list[tuple[str, int, dict[str, Any]]]:
+def _read(path: str) -> tuple[list[tuple[str, int, dict[str, Any]]], int, int, int, int]:
+    """One recording in one pass: its decisions (kind, log time, doc), the messages it
+    published, of them the leadership protocol's, and its first and last log time."""
     from onboard.recording.reader import read_messages
 
-    out = []
-    for m in read_messages(path, log_time_order=False, allow_truncated=True):
-        if m.topic.startswith("/decisions/"):
-            out.append((m.topic[len("/decisions/") :], m.log_time_ns, m.payload))
-    return out
-
-
-def _published(path: str) -> tuple[int, int, int, int]:
-    """(messages published, of them the leadership protocol's, first and last log time)."""
-    from onboard.recording.reader import read_messages
-
+    decisions = []
     n = swarm = 0
     first = last = None
-    for m in read_messages(path, log_time_order=False, allow_truncated=True, decode=False):
+    for m in read_messages(path, log_time_order=False, allow_truncated=True):
         t = m.log_time_ns
         first = t if first is None else min(first, t)
         last = t if last is None else max(last, t)
-        if m.topic.startswith("/out/"):
+        if m.topic.startswith("/decisions/"):
+            decisions.append((m.topic[len("/decisions/") :], t, m.payload))
+        elif m.topic.startswith("/out/"):
             n += 1
             swarm += "/swarm/" in m.topic
-    return n, swarm, first or 0, last or 0
+    return decisions, n, swarm, first or 0, last or 0
 
 
 def _one(result: Any) -> dict[str, Any]:
@@ -99,11 +93,12 @@ def _one(result: Any) -> dict[str, Any]:
     rates: dict[str, dict[str, float]] = {}
     for rid, files in result.files.items():
         mcaps = [f for f in files if f.endswith(".mcap")]
-        per[rid] = [d for f in mcaps for d in _decisions(f)]
+        per[rid] = []
         n = swarm = 0
         t0, t1 = None, None
         for f in mcaps:
-            a, b, first, last = _published(f)
+            decisions, a, b, first, last = _read(f)
+            per[rid] += decisions
             n, swarm = n + a, swarm + b
             t0 = first if t0 is None else min(t0, first)
             t1 = last if t1 is None else max(t1, last)

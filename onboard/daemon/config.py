@@ -237,6 +237,11 @@ class DaemonConfig:
         return plain(self)
 
     @property
+    def members(self) -> tuple[str, ...]:
+        """The swarm this robot elects leaders with, itself included; () alone."""
+        return self.swarm.peers_of(self.robot.id)
+
+    @property
     def models_dir(self) -> Path:
         """The recall model folder: ``models.dir``, else the default one."""
         from onboard.paths import models_dir

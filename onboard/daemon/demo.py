@@ -289,8 +289,7 @@ def _write_timeline(path: Path, merged: list[tuple[int, str, str, dict[str, Any]
     daemon's own order), one line each as the daemons print them."""
     from onboard.daemon.run import _describe
 
-    order = {id(e): i for i, e in enumerate(merged)}
-    rows = sorted(merged, key=lambda e: (e[0], e[1], order[id(e)]))
+    rows = sorted(merged, key=lambda e: (e[0], e[1]))  # stable: each daemon's own order
     t0 = rows[0][0]
     lines = [
         f"{(t - t0) / 1e9:9.2f} s  {rid}  {_describe(kind, doc)}" for t, rid, kind, doc in rows

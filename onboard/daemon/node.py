@@ -67,6 +67,7 @@ Each is refused through :meth:`Outputs.reject` (counted and recorded), never fat
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -106,7 +107,7 @@ from onboard.messages.types import (
     SimClockTick,
 )
 from onboard.obstruction.actions import PushAction
-from onboard.obstruction.experience import ExperienceMemory
+from onboard.obstruction.experience import ExperienceMemory, Memory
 from onboard.obstruction.imagination import Imagination, ImaginedState
 from onboard.obstruction.plan import describe_push
 from onboard.obstruction.session import PlanningSession, PlanRequest, PlanResult
@@ -125,6 +126,7 @@ _BACKOFF_S = 1.0
 _BACKOFF_SPEED_FRACTION = 0.3
 _MAPS_TO_START = 2
 _RELAY_PERIOD_S = 0.2  # a robot relays its own object map at most 5 times a second
+_FROM_PEERS = frozenset({keys.Topic.EXPERIENCE, keys.Topic.OBSERVED})
 
 
 class Outputs(Protocol):
@@ -218,7 +220,7 @@ class DaemonLogic:
         self.plans = 0
         self.pushes = 0
         self.replans = 0
-        self.members = config.swarm.peers_of(self.robot_id)
+        self.members = config.members
         self.leadership: Leadership | None = None  # made at the first time it is told
         self._save_swarm = save_swarm
         self._restored_swarm = restored_swarm
@@ -249,17 +251,18 @@ class DaemonLogic:
             if self.members:
                 self._swarm(t).on_message(key, envelope, t)
             return
-        if isinstance(body, ExperienceShare):
-            if self.members and parsed.robot_id != self.robot_id:
-                self._on_shared(key, envelope.sender, body, t)
-            return
-        if parsed.topic is keys.Topic.OBSERVED:
-            if self.members and parsed.robot_id != self.robot_id:
-                if envelope.sender != parsed.robot_id:
-                    why = f"sent by {envelope.sender}, not {parsed.robot_id}"
-                    self.out.reject(key, t, OtherRobotError(key, why))
-                elif parsed.robot_id in self.members:
-                    self._on_map(key, body, t, own=False)
+        if parsed.topic in _FROM_PEERS:
+            # What a member publishes of itself; its own come back from zenoh, unused.
+            robot = parsed.robot_id
+            if robot == self.robot_id or robot not in self.members:
+                return
+            if envelope.sender != robot:
+                why = f"sent by {envelope.sender}, not {robot}"
+                self.out.reject(key, t, OtherRobotError(key, why))
+            elif isinstance(body, ExperienceShare):
+                self._on_shared(key, robot, body, t)
+            else:
+                self._on_map(key, body, t, own=False)
             return
         if parsed.robot_id != self.robot_id:
             self.out.reject(key, t, OtherRobotError(key, f"not for {self.robot_id}"))
@@ -339,14 +342,8 @@ class DaemonLogic:
             self.out.decide("memory_shared", self._t(), {"obstruction": obstruction_id,
                                                          "memory_id": mid})  # fmt: skip
 
-    def _on_shared(self, key: str, sender: str, share: ExperienceShare, t_ns: int) -> None:
-        """A peer's memory: checked, merged under the retention rule, saved."""
-        from onboard.obstruction.experience import Memory
-
-        robot = keys.parse(key).robot_id
-        if sender != robot:
-            self.out.reject(key, t_ns, OtherRobotError(key, f"sent by {sender}, not {robot}"))
-            return
+    def _on_shared(self, key: str, robot: str, share: ExperienceShare, t_ns: int) -> None:
+        """A member's memory: checked, merged under the retention rule, saved."""
         memory = self.memory
         if memory is None:
             return
@@ -368,7 +365,7 @@ class DaemonLogic:
             why = f"has {shared.key.dimensions}-d RRVs, the model's are {dims}-d"
             self.out.reject(key, t_ns, ValidationError("body.objects", share.memory_id, why))
             return
-        if share.memory_id in {m.memory_id for m in memory.memories}:
+        if share.memory_id in memory:
             outcome = "held"
         elif len(memory) >= self.config.planning.max_memories:
             outcome = "memory full"
@@ -389,8 +386,6 @@ class DaemonLogic:
     def _obstruction_id(self) -> str:
         """The obstruction's name: the ids of the objects the map holds, so that robots
         behind the same objects name it alike; ``-2``, ``-3``... once one is closed."""
-        import hashlib
-
         ids = ",".join(sorted(e.object_id for e in self.tracker.estimates(self.now_s)))
         base = "obs-" + hashlib.sha256(ids.encode()).hexdigest()[:12]
         closed = set(self.leadership.closed) if self.leadership is not None else set()
@@ -417,17 +412,14 @@ class DaemonLogic:
             self._obstruction = None
             self._utility = u = self._way_utility()
             if u >= 1.0:
-                self._set_state(
-                    DaemonState.CLEARED if self.pushes else DaemonState.IDLE,
-                    f"the way is open (utility {u:.2f}) after {oid} was closed",
-                )
+                self._drive_on(f"the way is open (utility {u:.2f}) after {oid} was closed")
                 return
             oid = None
         joined = self._shared_obstruction(sw)
-        if oid is not None and joined is not None and self._ranks_before(sw, joined, oid):
+        if oid is not None and joined is not None and _rank(sw, joined) < _rank(sw, oid):
             # Two robots reported one obstruction under two names (their maps held
-            # different objects): every robot goes with the lowest id, and this one is
-            # closed, so that its leader, if it has one, stops acting on it.
+            # different objects): every robot goes with the first by _rank, and this
+            # one is closed, so that its leader, if it has one, stops acting on it.
             self.out.decide("obstruction_merged", now, {"from": oid, "into": joined})
             sw.close(oid, now)
             oid = self._obstruction = joined
@@ -452,10 +444,7 @@ class DaemonLogic:
             if u >= 1.0:
                 self.out.decide("way_open", now, {"obstruction": oid, "utility": round(u, 4)})
                 self._obstruction = None
-                self._set_state(
-                    DaemonState.CLEARED if self.pushes else DaemonState.IDLE,
-                    f"the way is open (utility {u:.2f}) while following {oid}",
-                )
+                self._drive_on(f"the way is open (utility {u:.2f}) while following {oid}")
                 return
         view = sw.view(oid)
         leader = view.leader if view is not None else None
@@ -464,32 +453,24 @@ class DaemonLogic:
             self.detail = detail
             self._maybe_status(force=True)
 
+    def _drive_on(self, detail: str) -> None:
+        """The way is open without (further) pushes: on to the goal, cleared if this
+        robot pushed on the way."""
+        self._set_state(DaemonState.CLEARED if self.pushes else DaemonState.IDLE, detail)
+
     def _shared_obstruction(self, sw: Leadership) -> str | None:
         """Of the open obstructions whose reported map shares an object with this
-        robot's map, the one to go with: one whose leader is known before one without
-        (a working leader is not disturbed by a new name of its obstruction), then the
-        lowest id; None when none does."""
+        robot's map, the first by :func:`_rank`; None when none does."""
         mine = {e.object_id for e in self.tracker.estimates(self.now_s)}
         closed = set(sw.closed)
-        best: tuple[bool, str] | None = None
-        for oid, view in sw.views().items():
-            ob = sw.obstruction(oid)
-            if oid in closed or ob is None or not mine & {o.object_id for o in ob.objects}:
-                continue
-            rank = (view.leader is None, oid)
-            if best is None or rank < best:
-                best = rank
-        return None if best is None else best[1]
-
-    def _ranks_before(self, sw: Leadership, a: str, b: str) -> bool:
-        """Whether obstruction ``a`` is the one to go with rather than ``b`` (as in
-        :meth:`_shared_obstruction`)."""
-
-        def rank(oid: str) -> tuple[bool, str]:
-            view = sw.view(oid)
-            return (view is None or view.leader is None, oid)
-
-        return rank(a) < rank(b)
+        shared = [
+            oid
+            for oid in sw.views()
+            if oid not in closed
+            and (ob := sw.obstruction(oid)) is not None
+            and mine & {o.object_id for o in ob.objects}
+        ]
+        return min(shared, key=lambda oid: _rank(sw, oid), default=None)
 
     def _leads(self) -> bool:
         """Whether this robot may act on its obstruction: always alone; in a swarm, only
@@ -498,7 +479,7 @@ class DaemonLogic:
             return True
         sw = self._swarm(self._t())
         joined = self._shared_obstruction(sw)
-        if joined is not None and self._ranks_before(sw, joined, self._obstruction):
+        if joined is not None and _rank(sw, joined) < _rank(sw, self._obstruction):
             return False  # another name of this obstruction: blocked again, it merges them
         return sw.holds_lease(self._obstruction, self._t())
 
@@ -712,8 +693,7 @@ class DaemonLogic:
             # Nothing to push: the way is open as the map now shows it (its objects'
             # estimates move with the noise of the map). Drive on.
             self._utility = result.initial_utility
-            self._set_state(DaemonState.CLEARED if self.pushes else DaemonState.IDLE,
-                            f"the way is open (utility {result.initial_utility:.2f})")  # fmt: skip
+            self._drive_on(f"the way is open (utility {result.initial_utility:.2f})")
             return
         if not actions or replayed_u <= result.initial_utility + 1e-9:
             # Another search (the next seed) may find what this one did not.
@@ -1016,6 +996,14 @@ class DaemonLogic:
         self.detail = "stopping"
         self.out.publish(keys.hw_cmd(self.robot_id), self.hw.command())
         self.out.publish(keys.status(self.robot_id), self.status())
+
+
+def _rank(sw: Leadership, oid: str) -> tuple[bool, str]:
+    """The order of the names of one obstruction, the first to go with: one whose
+    leader is known before one without (a working leader is not disturbed by a new name
+    of its obstruction), then the lowest id."""
+    view = sw.view(oid)
+    return (view is None or view.leader is None, oid)
 
 
 class _SwarmOutputs:

@@ -33,7 +33,6 @@ from __future__ import annotations
 import collections
 import json
 import logging
-import os
 import signal
 import sys
 import threading
@@ -48,6 +47,7 @@ from onboard.daemon.node import DaemonLogic
 from onboard.daemon.systemd import Notifier
 from onboard.epuck import epuck_spec
 from onboard.errors import ConfigError, OnboardError
+from onboard.manifest import write_text_atomic
 from onboard.messages import keys
 from onboard.messages.errors import OverloadError, RefusedError
 from onboard.messages.types import DaemonState, ObjectMap
@@ -212,7 +212,7 @@ class Daemon:
         spec = epuck_spec(cfg.robot.variant)
         session = PlanningSession(model, clock=SystemClock())
         memory = self._load_memory(session, model)
-        self._swarm_restored = self._load_swarm() if cfg.swarm.peers_of(cfg.robot.id) else None
+        self._swarm_restored = self._load_swarm() if cfg.members else None
         self.recorder = self._open_recorder() if cfg.recording.enabled else None
         inner = self._inner if self._inner is not None else self._zenoh()
         if self.recorder is not None:
@@ -346,13 +346,8 @@ class Daemon:
     def _save_swarm(self, state: Persisted) -> None:
         """Persist the leadership state (atomically) before a vote is sent."""
         path = self.config.state_dir / SWARM_STATE_FILE
-        tmp = path.with_suffix(".json.tmp")
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "w") as f:
-            json.dump(state.to_dict(), f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        write_text_atomic(path, json.dumps(state.to_dict()), durable=True)
 
     def _save_memory(self, memory: ExperienceMemory) -> tuple[str, ...]:
         assert self._memory_path is not None
@@ -393,7 +388,7 @@ class Daemon:
         if self._swarm_restored is not None:
             doc["swarm_state"] = self._swarm_restored.to_dict()
         rec.write(CONFIG_TOPIC, self.clock.now_ns(), doc)
-        if self.config.swarm.peers_of(self.config.robot.id):
+        if self.config.members:
             rec.channel(
                 LIVELINESS_IN_TOPIC, "onboard.LivelinessInput", _LIVELINESS_SCHEMA, encoding="json"
             )
@@ -565,38 +560,37 @@ def _describe(kind: str, doc: dict[str, Any]) -> str:
     return swarm if swarm is not None else f"{kind}: {json.dumps(doc)[:200]}"
 
 
+# The leadership and sharing decisions as a person reads them: str.format of the doc.
+_SWARM_LINES = {
+    "swarm_report": "{reporter} reports obstruction {obstruction} ({objects} objects)",
+    "swarm_step_down": "steps down from {obstruction} term {term}: {why}",
+    "swarm_closed": "{obstruction} closed by {by}",
+    "obstruction_joined": "joins obstruction {obstruction}, reported by another robot",
+    "obstruction_merged": "obstruction {from} is {into}: merged",
+    "memory_shared": "shares memory {memory_id} learnt on {obstruction}",
+    "memory_received": "memory {memory_id} from {from}: {outcome} ({memories} held)",
+    "lease_lost": "lost the lease of {obstruction}: stops pushing",
+    "way_open": "its own way is open (utility {utility}) while following {obstruction}",
+}
+
+
 def _describe_swarm(kind: str, doc: dict[str, Any]) -> str | None:
-    """The leadership and sharing decisions, as a person reads them (None: not one)."""
-    g = doc.get
-    if kind == "swarm_report":
-        return f"{g('reporter')} reports obstruction {g('obstruction')} ({g('objects')} objects)"
+    """A leadership or sharing decision in words (None: not one)."""
     if kind == "swarm_bid":
-        own = " (own bid)" if "term" in doc else ""
-        return f"{g('robot')} bids q={g('bid')} for {g('obstruction')}{own}"
+        own = " (own bid)" if "term" in doc else ""  # a heard bid carries no term
+        return f"{doc['robot']} bids q={doc['bid']} for {doc['obstruction']}{own}"
     if kind == "swarm_leader":
         how = (
-            "elected with the votes of " + ", ".join(g("votes") or [])
-            if g("how") == "elected"
+            "elected with the votes of " + ", ".join(doc.get("votes") or [])
+            if doc.get("how") == "elected"
             else "heard from its heartbeat"
         )
-        return f"{g('leader')} leads {g('obstruction')} in term {g('term')} (bid {g('bid')}; {how})"
-    if kind == "swarm_step_down":
-        return f"steps down from {g('obstruction')} term {g('term')}: {g('why')}"
-    if kind == "swarm_closed":
-        return f"{g('obstruction')} closed by {g('by')}"
-    if kind == "obstruction_joined":
-        return f"joins obstruction {g('obstruction')}, reported by another robot"
-    if kind == "obstruction_merged":
-        return f"obstruction {g('from')} is {g('into')}: merged"
-    if kind == "memory_shared":
-        return f"shares memory {g('memory_id')} learnt on {g('obstruction')}"
-    if kind == "memory_received":
-        return f"memory {g('memory_id')} from {g('from')}: {g('outcome')} ({g('memories')} held)"
-    if kind == "lease_lost":
-        return f"lost the lease of {g('obstruction')}: stops pushing"
-    if kind == "way_open":
-        return f"its own way is open (utility {g('utility')}) while following {g('obstruction')}"
-    return None
+        return (
+            f"{doc['leader']} leads {doc['obstruction']} in term {doc['term']} "
+            f"(bid {doc['bid']}; {how})"
+        )
+    line = _SWARM_LINES.get(kind)
+    return None if line is None else line.format_map(collections.defaultdict(str, doc))
 
 
 def run_daemon(config: DaemonConfig) -> int:

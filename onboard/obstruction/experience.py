@@ -71,6 +71,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from onboard.errors import OnboardError, OutputError
+from onboard.manifest import write_text_atomic
 from onboard.obstruction.actions import action_name, parse_action_name
 from onboard.obstruction.scene import (
     LoopClosureMatcher,
@@ -187,6 +188,9 @@ class ExperienceMemory:
 
     def __iter__(self):
         return iter(self._memories)
+
+    def __contains__(self, memory_id: object) -> bool:
+        return memory_id in self._by_id
 
     def __getitem__(self, memory_id: str) -> Memory:
         return self._by_id[memory_id]
@@ -345,12 +349,9 @@ class ExperienceMemory:
 
     def _write(self, p: Path) -> None:
         # Under the file's lock: the temporary name is this file's alone.
-        tmp = p.with_name(p.name + ".tmp")
         try:
-            tmp.write_text(json.dumps(self.to_dict(), indent=None) + "\n")
-            os.replace(tmp, p)
+            write_text_atomic(p, json.dumps(self.to_dict(), indent=None) + "\n")
         except OSError as exc:
-            tmp.unlink(missing_ok=True)
             raise OutputError(
                 f"cannot write the experience memory ({exc.strerror or exc})", subject=str(p)
             ) from None
