@@ -61,9 +61,11 @@ The protocol, per obstruction
 * **Restart.** A robot persists, per obstruction, the obstruction (id, digest, map), its
   term and its vote, and the obstructions closed, through :meth:`Outputs.persist`
   (before the vote it protects is sent). Restarted from them it takes its obstructions
-  up again on its first tick (asking ``bid_for`` again), and grants no vote and does not
-  stand for one lease (it may have promised a lease before it crashed). Without the
-  persisted vote a restarted robot could vote twice in a term.
+  up again on its first tick (asking ``bid_for`` again), and, when it restored an open
+  election, grants no vote and does not stand for one lease (it may have promised a
+  lease before it crashed; opening an election persists it before any acknowledgement,
+  so a robot that restores none has promised nothing and takes part at once). Without
+  the persisted vote a restarted robot could vote twice in a term.
 * **Closing.** :meth:`Leadership.close` (the obstruction is cleared) ends its election
   for good: ``SwarmClosed`` is sent, and answered again to anyone still talking of it.
 
@@ -511,7 +513,11 @@ class Leadership:
         rho = config.max_drift
         self.lease_hold_ns = int(self.lease_ns * (1 - rho) / (1 + rho))
         self.now_ns = int(now_ns)
-        self._quiet_until_ns = self.now_ns + self.lease_ns
+        # A robot may have promised a lease only in an election it persisted (opening one
+        # persists it, before any acknowledgement): one that restores none has promised
+        # nothing, and may vote and stand at once.
+        promised = restored is not None and bool(restored.elections)
+        self._quiet_until_ns = self.now_ns + (self.lease_ns if promised else 0)
         self._elections: dict[str, _Election] = {}
         self._closed: dict[str, int] = {}  # obstruction id -> when last told, ns
         self._stored: dict[str, PersistedElection] = {}  # restored, not yet reopened
