@@ -565,6 +565,8 @@ def test_every_message_type_is_a_frozen_dataclass_with_a_closed_bounded_schema()
         "onboard.SwarmAck",
         "onboard.SwarmClosed",
         "onboard.ExperienceShare",
+        "onboard.TeamTask",
+        "onboard.TeamReport",
     }
     assert {message_info(t).name for t in WIRE_TYPES} == expected
     assert {"onboard.BodyState", "onboard.Contact", "onboard.ProtocolRun"} <= set(names)

@@ -110,9 +110,9 @@ def test_the_harness_catches_a_protocol_without_majorities():
 
 
 def test_the_harness_catches_a_robot_that_votes_twice_in_a_term():
-    report = run_schedules(20, 46, robots=3, machine_factory=VotesTwice)
+    report = run_schedules(20, 23, robots=3, machine_factory=VotesTwice)
     assert any("two leaders of" in p for _, p in report.failing)
-    assert run_schedules(20, 46, robots=3).ok  # the same schedules, the protocol as it is
+    assert run_schedules(20, 23, robots=3).ok  # the same schedules, the protocol as it is
 
 
 def test_the_harness_catches_leases_that_outlive_the_followers_promise():

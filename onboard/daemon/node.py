@@ -79,6 +79,16 @@ from onboard.clock import ns_from_s
 from onboard.control import CONTROL_PERIOD_S, FollowPath, PushExecutor, Status
 from onboard.daemon.config import DaemonConfig
 from onboard.daemon.remote import RemoteEPuck
+from onboard.daemon.team import (
+    GATHER_S,
+    REPORT_FRESH_S,
+    REPORT_PERIOD_S,
+    MemberPart,
+    TeamPush,
+    slot_index,
+    slot_of,
+    valid_task,
+)
 from onboard.daemon.world import ImaginedWorld
 from onboard.epuck import EPuckSpec
 from onboard.fusion import ObjectTracker
@@ -105,6 +115,10 @@ from onboard.messages.types import (
     SharedAction,
     SharedObject,
     SimClockTick,
+    TaskPhase,
+    TeamPhase,
+    TeamReport,
+    TeamTask,
 )
 from onboard.obstruction.actions import PushAction
 from onboard.obstruction.experience import ExperienceMemory, Memory
@@ -126,7 +140,10 @@ _BACKOFF_S = 1.0
 _BACKOFF_SPEED_FRACTION = 0.3
 _MAPS_TO_START = 2
 _RELAY_PERIOD_S = 0.2  # a robot relays its own object map at most 5 times a second
-_FROM_PEERS = frozenset({keys.Topic.EXPERIENCE, keys.Topic.OBSERVED})
+_FROM_PEERS = frozenset(
+    {keys.Topic.EXPERIENCE, keys.Topic.OBSERVED, keys.Topic.TEAM_TASK, keys.Topic.TEAM_REPORT}
+)
+_SNAP_M = 0.02  # a robot that touches an object starts its path from the nearest free cell
 
 
 class Outputs(Protocol):
@@ -151,6 +168,7 @@ class PlanBudget:
 
 @dataclass
 class _Plan:
+    # team: the robots the plan is for, robot 0 (this one) first; one robot: (own id,)
     index: int
     result: PlanResult
     actions: tuple[PushAction, ...]  # the pushes to execute: the plan's most useful prefix
@@ -158,6 +176,8 @@ class _Plan:
     predicted: list[ImaginedState]  # the state after each push, as imagined
     world: ImaginedWorld  # the executor's world model: the fused map, the localised robot
     next_push: int = 0
+    team: tuple[str, ...] = ()
+    action_robots: tuple[tuple[int, ...], ...] = ()
 
 
 class DaemonLogic:
@@ -228,6 +248,17 @@ class DaemonLogic:
         self._last_relay_ns: int | None = None
         self._last_way_check_ns: int | None = None
         self.peer_maps = 0  # peers' relayed observations fused
+        # Pushing together (onboard.daemon.team).
+        self._alive: set[str] = set()  # members whose liveliness token is present
+        self._reports: dict[str, tuple[TeamReport, int]] = {}  # member -> last, when heard
+        self._task: tuple[str, TeamTask] | None = None  # a follower's: its leader's last
+        self._part: MemberPart | None = None  # this robot's part in a push
+        self._team_push: TeamPush | None = None  # the leader's push under way
+        self._seq = 0  # the leader's pushes asked of its team
+        self._last_report_ns: int | None = None
+        self._lease_since_ns: int | None = None  # when this robot last took a lease
+        self._reported: tuple[TeamPhase, int] | None = None  # the last report's phase, seq
+        self._record: dict[str, Any] | None = None  # the push just made, until judged
 
     # -- inputs ---------------------------------------------------------------------------
     def on_message(self, key: str, envelope: Envelope, received_ns: int) -> None:
@@ -261,6 +292,10 @@ class DaemonLogic:
                 self.out.reject(key, t, OtherRobotError(key, why))
             elif isinstance(body, ExperienceShare):
                 self._on_shared(key, robot, body, t)
+            elif isinstance(body, TeamTask):
+                self._on_task(key, robot, body, t)
+            elif isinstance(body, TeamReport):
+                self._reports[robot] = (body, t)
             else:
                 self._on_map(key, body, t, own=False)
             return
@@ -284,6 +319,11 @@ class DaemonLogic:
         robot = keys.parse(key).robot_id
         if robot is not None:
             t = received_ns if self.now_ns is None else self.now_ns
+            if alive:
+                self._alive.add(robot)
+            else:
+                self._alive.discard(robot)
+                self._reports.pop(robot, None)
             sw = self._swarm(t)
             sw.on_liveliness(robot, alive, t)
             oid = self._obstruction
@@ -431,8 +471,29 @@ class DaemonLogic:
                 oid = self._obstruction = self._obstruction_id()
                 sw.report(oid, self._mapped(), now)
         if sw.holds_lease(oid, now):
-            self._start_plan()
+            self._drop_part()
+            if self._lease_since_ns is None:
+                self._lease_since_ns = now
+            if self._gathered(sw, oid, now):
+                self._start_plan()
+                return
+            self.hw.set_wheel_speeds(0, 0)
+            detail = f"{oid}: leading, waiting for the team's reports"
+            if detail != self.detail:
+                self.detail = detail
+                self._maybe_status(force=True)
             return
+        self._lease_since_ns = None
+        view = sw.view(oid)
+        self._follow_task(oid, view, now)
+        part = self._part
+        if part is not None and part.phase is not TeamPhase.DONE:
+            leader = view.leader if view is not None else "?"
+            detail = f"{oid}: push {part.seq} for {leader}: {part.phase.value}"
+            if detail != self.detail:
+                self.detail = detail
+                self._maybe_status(force=True)
+            return  # its part in a push: the way is judged again once it is done
         self.hw.set_wheel_speeds(0, 0)
         last = self._last_way_check_ns
         if last is None or now - last >= ns_from_s(_BLOCKAGE_CHECK_S):
@@ -443,15 +504,138 @@ class DaemonLogic:
             self._utility = u = self._way_utility()
             if u >= 1.0:
                 self.out.decide("way_open", now, {"obstruction": oid, "utility": round(u, 4)})
+                self._drop_part()
                 self._obstruction = None
                 self._drive_on(f"the way is open (utility {u:.2f}) while following {oid}")
                 return
-        view = sw.view(oid)
         leader = view.leader if view is not None else None
         detail = f"{oid}: following {leader}" if leader else f"{oid}: electing a leader"
         if detail != self.detail:
             self.detail = detail
             self._maybe_status(force=True)
+
+    # -- pushing together: a follower's side ------------------------------------------------
+    def _on_task(self, key: str, robot: str, task: TeamTask, t_ns: int) -> None:
+        why = valid_task(task)
+        if why is not None:
+            self.out.reject(key, t_ns, ValidationError("body", task.action, why))
+            return
+        self._task = (robot, task)  # judged at the tick, against the election's view
+
+    def _follow_task(self, oid: str, view: Any, now: int) -> None:
+        """A follower's part in its leader's push (the module :mod:`onboard.daemon.team`):
+        only the task of the leader it knows, of its obstruction and current term."""
+        task = None
+        if self._task is not None and view is not None:
+            sender, t = self._task
+            if t.obstruction_id == oid and t.term == view.term and view.leader == sender:
+                task = t
+        part = self._part
+        if task is None:
+            self._drop_part()
+        else:
+            j = slot_index(task, self.robot_id)
+            if task.phase is TaskPhase.HOLD or j is None:
+                self._drop_part()
+            elif part is None or part.seq != task.seq:
+                self._drop_part()
+                if task.phase is TaskPhase.APPROACH:
+                    self._part = self._new_part(task.seq, task.slots[j], task.duration_s)
+                    self.out.decide(
+                        "team_part",
+                        now,
+                        {"obstruction": oid, "leader": view.leader, "seq": task.seq,
+                         "action": task.action, "slot": j,
+                         "to": [round(task.slots[j].x_m, 4), round(task.slots[j].y_m, 4)]},
+                    )  # fmt: skip
+            if self._part is not None and task.phase is TaskPhase.PUSH:
+                self._part.go(task.start_ns)
+        if self._part is not None:
+            was = self._part.phase
+            self._part.tick(now)
+            if was is not TeamPhase.DONE and self._part.phase is TeamPhase.DONE:
+                self.pushes += 1  # its share of the push: it cleared the way with the others
+        self._report(oid, view.term if view is not None else 0, now)
+
+    def _new_part(self, seq: int, slot: Any, duration_s: float) -> MemberPart:
+        """This robot's part in push ``seq``: its path to ``slot`` on its own fused map."""
+        pose = self.hw.pose()
+        polys = [o.footprint() for o in self.fused_objects()]
+        reach = self.evaluator.reachable(
+            polys, (pose.x_m, pose.y_m), (slot.x_m, slot.y_m), snap_m=_SNAP_M, with_path=True
+        )
+        path = None
+        if reach.reachable and reach.path is not None:
+            path = np.asarray(reach.path, dtype=float)
+        return MemberPart(self.hw, seq, slot, path, duration_s)
+
+    def _drop_part(self) -> None:
+        if self._part is not None:
+            self._part.stop()
+            self._part = None
+
+    def _report(self, oid: str, term: int, now: int) -> None:
+        part = self._part
+        phase = part.phase if part is not None else TeamPhase.WAITING
+        seq = part.seq if part is not None else 0
+        last = self._last_report_ns
+        if (
+            last is not None
+            and now - last < ns_from_s(REPORT_PERIOD_S)
+            and (phase, seq) == self._reported
+        ):
+            return
+        self._last_report_ns = now
+        self._reported = (phase, seq)
+        pose = self.hw.pose()
+        self.out.publish(
+            keys.robot_key(self.robot_id, keys.Topic.TEAM_REPORT),
+            TeamReport(oid, term, seq, phase, pose.x_m, pose.y_m, wrap_angle_rad(pose.yaw_rad),
+                       part.arrived if part is not None else False),
+        )  # fmt: skip
+
+    # -- pushing together: the leader's side ------------------------------------------------
+    def _fresh_reports(self, oid: str, term: int, now: int) -> dict[str, TeamReport]:
+        """The members' reports on ``oid`` in ``term`` heard within REPORT_FRESH_S."""
+        fresh = ns_from_s(REPORT_FRESH_S)
+        return {
+            r: rep
+            for r, (rep, t) in sorted(self._reports.items())
+            if r in self.members and r != self.robot_id and r in self._alive
+            and rep.obstruction_id == oid and rep.term == term and now - t <= fresh
+        }  # fmt: skip
+
+    def _gathered(self, sw: Leadership, oid: str, now: int) -> bool:
+        """Whether a leader may plan: every member that is up reported on its obstruction,
+        or it waited GATHER_S for them."""
+        view = sw.view(oid)
+        if view is None:
+            return True
+        up = {r for r in self._alive if r in self.members and r != self.robot_id}
+        heard = set(self._fresh_reports(oid, view.term, now))
+        since = self._lease_since_ns if self._lease_since_ns is not None else now
+        return up <= heard or now - since >= ns_from_s(GATHER_S)
+
+    def _team(self) -> tuple[str, ...]:
+        """Who the leader plans for: itself first, then the members that reported on
+        its obstruction, by id; itself alone outside a swarm."""
+        if not self.members or self._obstruction is None or self.leadership is None:
+            return (self.robot_id,)
+        view = self.leadership.view(self._obstruction)
+        if view is None:
+            return (self.robot_id,)
+        return (self.robot_id, *self._fresh_reports(self._obstruction, view.term, self._t()))
+
+    def _team_poses(self, team: tuple[str, ...], fallback: tuple[Pose2D, ...]) -> list[Pose2D]:
+        out = [self.hw.pose()]
+        for j, r in enumerate(team[1:], start=1):
+            heard = self._reports.get(r)
+            if heard is None:
+                out.append(fallback[j])
+            else:
+                rep = heard[0]
+                out.append(Pose2D(rep.x_m, rep.y_m, rep.yaw_rad))
+        return out
 
     def _drive_on(self, detail: str) -> None:
         """The way is open without (further) pushes: on to the goal, cleared if this
@@ -569,6 +753,12 @@ class DaemonLogic:
     def _lost_lease(self) -> None:
         if self._executor is not None:
             self._executor.stop()
+        if self._team_push is not None:
+            self._team_push.phase = TaskPhase.HOLD
+            self._send_task()  # followers of this term stop (a new term's leader asks anew)
+            self._team_push = None
+        self._drop_part()
+        self._record = None
         self.hw.set_wheel_speeds(0, 0)
         self._plan = None
         self._executor = None
@@ -584,23 +774,29 @@ class DaemonLogic:
             out.append(PlacedObject(self.models[e.catalogue_id], e.position_m, e.orientation_xyzw))
         return out
 
-    def fused_state(self, scene: ObstructionScene) -> ImaginedState:
+    def fused_state(self, scene: ObstructionScene, team: tuple[str, ...] = ()) -> ImaginedState:
         """``scene``'s objects where the fused map has them now (the scene's pose for an
-        object the map lost), and the robot where localisation puts it."""
+        object the map lost), and the robot where localisation puts it; with a ``team``
+        (this robot first), the others where they last reported they are."""
         by_id = {e.object_id: e for e in self.tracker.estimates(self.now_s)}
         positions, orientations = [], []
         for o in scene.objects:
             e = by_id.get(o.spec.object_id)
             positions.append(tuple(e.position_m) if e else tuple(o.position_m))
             orientations.append(tuple(e.orientation_xyzw) if e else tuple(o.orientation_xyzw))
-        return ImaginedState(tuple(positions), tuple(orientations), self.hw.pose())  # type: ignore[arg-type]
+        poses = self._team_poses(team, scene.robots) if len(team) > 1 else [self.hw.pose()]
+        return ImaginedState(tuple(positions), tuple(orientations), poses[0], tuple(poses[1:]))  # type: ignore[arg-type]
 
-    def observed_scene(self, name: str) -> ObstructionScene:
+    def observed_scene(self, name: str, team: tuple[str, ...] = ()) -> ObstructionScene:
+        """The fused map as a scene, with this robot (and a ``team``'s others, where they
+        last reported they are) at its start poses."""
+        here = (self.hw.pose(),)
+        robots = tuple(self._team_poses(team, here * len(team))) if len(team) > 1 else here
         return ObstructionScene(
             name,
             self.template.arena,
             tuple(self.fused_objects()),
-            (self.hw.pose(),),
+            robots,
             f"{self.robot_id}'s fused map at {self.now_s:.2f} s",
         )
 
@@ -629,8 +825,10 @@ class DaemonLogic:
     # -- planning -------------------------------------------------------------------------
     def _start_plan(self) -> None:
         k = self.plans
-        self._set_state(DaemonState.PLANNING, f"search {k + 1}")  # published before it runs
-        scene = self.observed_scene(f"{self.robot_id}-{k}")
+        team = self._team()
+        with_team = f" for {', '.join(team)}" if len(team) > 1 else ""
+        self._set_state(DaemonState.PLANNING, f"search {k + 1}{with_team}")  # before it runs
+        scene = self.observed_scene(f"{self.robot_id}-{k}", team)
         p = self.config.planning
         budget = self._budget_of(k)
         use_memory = p.algo == "ebtts" and self.memory is not None
@@ -645,6 +843,7 @@ class DaemonLogic:
             memory=self.memory if use_memory else None,
             min_recall_q=p.min_recall_q,
             include_tree=p.remember and self.memory is not None,
+            robots=len(team),
         )
         result = self.session.plan(request)
         self.plans += 1
@@ -678,6 +877,10 @@ class DaemonLogic:
             "scene": scene.to_dict(),
             "stopped_by": result.stats.stopped_by,
         }
+        if len(team) > 1:
+            doc["team"] = list(team)
+            for a, who in zip(doc["actions"], result.action_robots, strict=True):
+                a["robots"] = [team[j] for j in who]
         replayed_u = utilities[len(actions) - 1] if actions else result.initial_utility
         doc["replayed_utility"] = round(replayed_u, 4)  # of the pushes to be executed
         doc["executed_actions"] = len(actions)
@@ -707,8 +910,14 @@ class DaemonLogic:
             self._set_state(DaemonState.BLOCKED, why)
             return
         # The plan's scene gives the geometry only (its imagination is never opened).
-        world = ImaginedWorld(Imagination(scene, robot=self.spec), lambda: self.fused_state(scene))
-        self._plan = _Plan(k, result, tuple(actions), scene, predicted, world)
+        world = ImaginedWorld(
+            Imagination(scene, robot=self.spec, robots=len(team)),
+            lambda: self.fused_state(scene, team),
+        )
+        self._plan = _Plan(
+            k, result, tuple(actions), scene, predicted, world, team=team,
+            action_robots=tuple(result.action_robots[: len(actions)]),
+        )  # fmt: skip
         if self._cleared_scene is None:
             self._cleared_scene = (result, scene)  # the scene as found: what is remembered
         self._begin_push()
@@ -717,12 +926,58 @@ class DaemonLogic:
         plan = self._plan
         assert plan is not None
         push = plan.actions[plan.next_push]
-        self._executor = PushExecutor(self.hw, plan.world, [push])
         oid = plan.scene.objects[push.object_index].spec.object_id
-        self._set_state(
-            DaemonState.EXECUTING,
-            f"push {plan.next_push + 1}/{len(plan.actions)}: {describe_push(push, oid)}",
+        says = f"push {plan.next_push + 1}/{len(plan.actions)}: {describe_push(push, oid)}"
+        if len(plan.team) > 1:
+            self._begin_team_push(plan, push, says)
+            return
+        self._executor = PushExecutor(self.hw, plan.world, [push])
+        self._set_state(DaemonState.EXECUTING, says)
+
+    def _begin_team_push(self, plan: _Plan, push: PushAction, says: str) -> None:
+        """Ask the team for the next push (:mod:`onboard.daemon.team`): its robots
+        assigned to its slots from where they are now."""
+        k = plan.next_push
+        named = plan.action_robots[k] if k < len(plan.action_robots) else None
+        state = plan.world.state()
+        who = plan.world.imagination.assign(state, push, among=list(named) if named else None)
+        now = self._t()
+        if not who.reachable:
+            self._record = {"name": push.name, "reachable": False,
+                            "utility_after": round(plan.world.utility(), 4)}  # fmt: skip
+            self._executor = None
+            self._set_state(DaemonState.EXECUTING, f"{says}: its slots cannot be reached")
+            self._settle_until_ns = now  # judged at once, as a skipped push
+            return
+        self._seq += 1
+        robots = tuple(plan.team[j] for j in who.robots)
+        tp = self._team_push = TeamPush(
+            k, self._seq, push.name, robots, tuple(slot_of(t) for t in who.targets),
+            push.duration_s, now,
+        )  # fmt: skip
+        j = slot_index(tp.task("", 0), self.robot_id)
+        if j is not None:
+            self._part = self._new_part(tp.seq, tp.slots[j], tp.duration_s)
+        self.out.decide(
+            "team_task",
+            now,
+            {"seq": tp.seq, "push": k, "action": push.name, "robots": list(robots),
+             "slots": [[round(p.x_m, 4), round(p.y_m, 4), round(p.yaw_rad, 4)]
+                       for p in tp.slots]},
+        )  # fmt: skip
+        self._set_state(DaemonState.EXECUTING, f"{says} by {', '.join(robots)}")
+        self._send_task()
+
+    def _send_task(self) -> None:
+        tp, sw, oid = self._team_push, self.leadership, self._obstruction
+        if tp is None or sw is None or oid is None:
+            return
+        view = sw.view(oid)
+        self.out.publish(
+            keys.robot_key(self.robot_id, keys.Topic.TEAM_TASK),
+            tp.task(oid, view.term if view is not None else 0),
         )
+        tp.sent_ns = self._t()
 
     def _execute(self) -> None:
         plan = self._plan
@@ -733,17 +988,108 @@ class DaemonLogic:
             self._settle_until_ns = None
             self._after_push()
             return
+        if self._team_push is not None:
+            self._execute_team(plan, self._team_push)
+            return
         assert self._executor is not None
         if self._executor.tick(self.now_s) is Status.RUNNING:
             return
         self._executor.stop()
         self.pushes += 1
+        self._record = self._executor.records[-1].to_dict()
         self._settle_until_ns = (self.now_ns or 0) + ns_from_s(self.config.execution.settle_s)
+
+    def _execute_team(self, plan: _Plan, tp: TeamPush) -> None:
+        """One tick of a team's push, on the leader: its own part, the members' reports,
+        the start once all are ready, the end once all are done (or overdue)."""
+        now = self._t()
+        oid = self._obstruction or ""
+        sw = self.leadership
+        view = sw.view(oid) if sw is not None else None
+        fresh = self._fresh_reports(oid, view.term if view is not None else 0, now)
+        part = self._part
+        if part is not None:
+            part.tick(now)
+            if part.phase in (TeamPhase.READY, TeamPhase.PUSHING, TeamPhase.DONE):
+                tp.ready.setdefault(self.robot_id, part.arrived)
+                if part.approach_error_m is not None:
+                    tp.errors_m.setdefault(self.robot_id, part.approach_error_m)
+            if part.phase is TeamPhase.DONE:
+                tp.done.add(self.robot_id)
+        for r in tp.robots:
+            rep = fresh.get(r)
+            if r == self.robot_id or rep is None or rep.seq != tp.seq:
+                continue
+            if rep.phase in (TeamPhase.READY, TeamPhase.PUSHING, TeamPhase.DONE):
+                tp.ready.setdefault(r, rep.arrived)
+            if rep.phase is TeamPhase.DONE:
+                tp.done.add(r)
+        settle_s = self.config.execution.settle_s
+        if tp.phase is TaskPhase.APPROACH:
+            gone = [r for r in tp.robots if r != self.robot_id and r not in fresh]
+            if gone or tp.approach_overdue(now):
+                why = (f"{', '.join(gone)} dropped out of the push" if gone
+                       else "the push's robots were not at their slots in time")  # fmt: skip
+                self._call_off(tp, why)
+                return
+            if tp.all_ready():
+                tp.go(now)
+                if part is not None:
+                    part.go(tp.start_ns)
+                arrived = dict(sorted(tp.ready.items()))
+                self.out.decide(
+                    "team_go", now, {"seq": tp.seq, "start_ns": tp.start_ns, "arrived": arrived}
+                )
+        elif tp.phase is TaskPhase.PUSH and (tp.all_done() or tp.push_overdue(now, settle_s)):
+            self._part = None
+            self._team_push = None
+            self.hw.set_wheel_speeds(0, 0)
+            self.pushes += 1
+            missing = sorted(set(tp.robots) - tp.done)
+            self._record = {
+                "name": tp.action,
+                "reachable": True,
+                "robots": list(tp.robots),
+                "arrived": all(tp.ready.get(r, False) for r in tp.robots),
+                **({"approach_error_m": round(max(tp.errors_m.values()), 4)}
+                   if tp.errors_m else {}),
+                **({"not_done": missing} if missing else {}),
+                "utility_after": round(plan.world.utility(), 4),
+            }  # fmt: skip
+            self._settle_until_ns = now + ns_from_s(settle_s)
+            return
+        if tp.due_again(now):
+            self._send_task()
+
+    def _call_off(self, tp: TeamPush, why: str) -> None:
+        """Stop the team's push where it is and plan again (or fail: no replans left)."""
+        tp.phase = TaskPhase.HOLD
+        self._send_task()
+        self._team_push = None
+        self._drop_part()
+        self.hw.set_wheel_speeds(0, 0)
+        self.out.decide("team_hold", self._t(), {"seq": tp.seq, "why": why})
+        plan = self._plan
+        self._replan_or_fail(why, plan.index if plan is not None else None, tp.index)
+
+    def _replan_or_fail(self, why: str, plan_index: int | None, after_push: int | None) -> None:
+        ex = self.config.execution
+        if self.replans >= ex.max_replans or not ex.closed_loop:
+            self.hw.set_wheel_speeds(0, 0)
+            self._set_state(DaemonState.FAILED, f"{why}; no replans left")
+            return
+        self.replans += 1
+        self.out.decide("replan", self._t(), {"plan": plan_index, "after_push": after_push,
+                                              "why": why})  # fmt: skip
+        self._plan = None
+        self._executor = None
+        self._set_state(DaemonState.BLOCKED, why)
 
     def _after_push(self) -> None:
         plan = self._plan
-        assert plan is not None and self._executor is not None
-        record = self._executor.records[-1]
+        assert plan is not None and self._record is not None
+        record = self._record
+        self._record = None
         k = plan.next_push
         imagined = plan.predicted[k]
         observed = self.fused_state(plan.scene)
@@ -772,7 +1118,7 @@ class DaemonLogic:
                 "plan": plan.index,
                 "push": k,
                 "action": plan.actions[k].name,
-                **record.to_dict(),
+                **record,
                 "imagined": _state_doc(imagined),
                 "observed": _state_doc(observed),
                 "drift_m": round(drift_m, 4),
@@ -792,21 +1138,15 @@ class DaemonLogic:
                 if diverged
                 else ("the plan is done and the way is still blocked")
             )
-            if self.replans >= ex.max_replans or not ex.closed_loop:
-                self.hw.set_wheel_speeds(0, 0)
-                self._set_state(DaemonState.FAILED, f"{why}; no replans left")
-                return
-            self.replans += 1
-            self.out.decide("replan", self._t(), {"plan": plan.index, "after_push": k, "why": why})
-            self._plan = None
-            self._executor = None
-            self._set_state(DaemonState.BLOCKED, why)
+            self._replan_or_fail(why, plan.index, k)
         else:
             self._begin_push()
 
     def _cleared(self) -> None:
         self._plan = None
         self._executor = None
+        self._team_push = None
+        self._drop_part()
         remembered: list[str] = []
         first = self._cleared_scene
         if first is not None and self.config.planning.remember and self.memory is not None:

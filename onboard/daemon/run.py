@@ -246,6 +246,7 @@ class Daemon:
             subscribe(keys.all_swarm())
             subscribe(keys.all_robots(keys.Topic.EXPERIENCE))
             subscribe(keys.all_robots(keys.Topic.OBSERVED))
+            subscribe(keys.all_team())
             self._handles.append(
                 self.transport.subscribe_liveliness(
                     keys.all_robots(keys.Topic.ALIVE), self._enqueue, history=True
@@ -571,6 +572,8 @@ _SWARM_LINES = {
     "memory_received": "memory {memory_id} from {from}: {outcome} ({memories} held)",
     "lease_lost": "lost the lease of {obstruction}: stops pushing",
     "way_open": "its own way is open (utility {utility}) while following {obstruction}",
+    "team_part": "takes slot {slot} of {leader}'s push {seq} ({action}): drives to {to}",
+    "team_hold": "calls push {seq} off: {why}",
 }
 
 
@@ -589,6 +592,22 @@ def _describe_swarm(kind: str, doc: dict[str, Any]) -> str | None:
             f"{doc['leader']} leads {doc['obstruction']} in term {doc['term']} "
             f"(bid {doc['bid']}; {how})"
         )
+    if kind == "swarm_campaign":
+        what = "pre-votes" if doc.get("prevote") else "votes"
+        return f"stands for {doc['obstruction']} term {doc['term']}: asks for {what}"
+    if kind == "swarm_vote":
+        what = "pre-vote" if doc.get("prevote") else "vote"
+        answer = "grants" if doc.get("granted") else "refuses"
+        return f"{answer} {doc['candidate']} its {what} in term {doc['term']}: {doc.get('why', '')}"
+    if kind == "swarm_stale":
+        return (
+            f"ignores {doc['sender']}'s message of term {doc['term']} "
+            f"(now {doc['current_term']}) on {doc['obstruction']}"
+        )
+    if kind == "team_task":
+        return f"asks {', '.join(doc['robots'])} for push {doc['seq']} ({doc['action']})"
+    if kind == "team_go":
+        return f"push {doc['seq']}: every robot is at its slot, all push together"
     line = _SWARM_LINES.get(kind)
     return None if line is None else line.format_map(collections.defaultdict(str, doc))
 

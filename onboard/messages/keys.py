@@ -21,6 +21,8 @@ onboard/<id>/swarm/ack        SwarmAck           the robot's daemon    every dae
 onboard/<id>/swarm/closed     SwarmClosed        the robot's daemon    every daemon
 onboard/<id>/experience       ExperienceShare    the robot's daemon    every daemon
 onboard/<id>/observed         ObjectMap          the robot's daemon    every daemon
+onboard/<id>/team/task        TeamTask           the robot's daemon    every daemon
+onboard/<id>/team/report      TeamReport         the robot's daemon    every daemon
 sim/clock                     SimClockTick       the emulated world    every node on sim time
 sim/alive                     liveliness token   the emulated world    daemons, onboard demo
 ============================  =================  ====================  ===========================
@@ -68,6 +70,8 @@ from onboard.messages.types import (
     SwarmHeartbeat,
     SwarmReport,
     SwarmVote,
+    TeamReport,
+    TeamTask,
     WheelCommand,
 )
 
@@ -85,6 +89,7 @@ __all__ = [
     "alive",
     "all_robots",
     "all_swarm",
+    "all_team",
     "check_id",
     "check_key",
     "check_key_expr",
@@ -129,6 +134,8 @@ class Topic(enum.Enum):
     SWARM_CLOSED = "swarm/closed"
     EXPERIENCE = "experience"
     OBSERVED = "observed"
+    TEAM_TASK = "team/task"
+    TEAM_REPORT = "team/report"
 
 
 @dataclass(frozen=True)
@@ -204,6 +211,20 @@ KEYS: tuple[KeySpec, ...] = (
         "the robot's daemon",
         "every daemon",
         Topic.OBSERVED,
+    ),
+    KeySpec(
+        "onboard/<robot_id>/team/task",
+        TeamTask,
+        "the robot's daemon",
+        "every daemon",
+        Topic.TEAM_TASK,
+    ),
+    KeySpec(
+        "onboard/<robot_id>/team/report",
+        TeamReport,
+        "the robot's daemon",
+        "every daemon",
+        Topic.TEAM_REPORT,
     ),
     KeySpec(SIM_CLOCK, SimClockTick, "the emulated world", "every node on sim time"),
     KeySpec(SIM_ALIVE, None, "the emulated world", "daemons, onboard demo"),
@@ -286,6 +307,11 @@ def all_robots(topic: Topic) -> str:
 def all_swarm() -> str:
     """The key expression matching every robot's swarm messages."""
     return f"{ROOT}/*/swarm/*"
+
+
+def all_team() -> str:
+    """The key expression matching every robot's team messages (pushing together)."""
+    return f"{ROOT}/*/team/*"
 
 
 def _chunks(text: str, *, wildcards: bool) -> list[str]:

@@ -17,12 +17,16 @@ envelope`) on the keys of :mod:`onboard.messages.keys`:
 ``SwarmHeartbeat``     the leader of an obstruction renewing its lease
 ``SwarmAck``           a follower acknowledging a heartbeat
 ``SwarmClosed``        an obstruction is cleared: its election is over
+``ExperienceShare``    a memory a robot gained, for its peers
+``TeamTask``           the leader's task for its team: one push, who, from where
+``TeamReport``         a team member's pose and how far it got with the task
 =====================  ====================================================
 
 The ``Swarm*`` messages are the leadership protocol of :mod:`onboard.swarm.leadership`
 (which says what each field means to it); every one names its obstruction, and every
 message of an election carries its sender's bid, so that any of them tells who is alive
-and what it would bring.
+and what it would bring. ``TeamTask`` and ``TeamReport`` are how a leader and its
+followers make the pushes of a plan together (:mod:`onboard.daemon.team`).
 
 Recording messages are only ever written to MCAP files, bare (no envelope):
 ``BodyState``, ``Contact`` and ``ProtocolRun`` (the interaction dataset, see
@@ -76,6 +80,7 @@ __all__ = [
     "ProtocolRun",
     "ProtocolRunGeometry",
     "SimClockTick",
+    "SlotPose",
     "SwarmAck",
     "SwarmBid",
     "SwarmCampaign",
@@ -83,6 +88,10 @@ __all__ = [
     "SwarmHeartbeat",
     "SwarmReport",
     "SwarmVote",
+    "TaskPhase",
+    "TeamPhase",
+    "TeamReport",
+    "TeamTask",
     "WheelCommand",
 ]
 
@@ -389,6 +398,83 @@ class ExperienceShare:
     )
     actions: tuple[SharedAction, ...] = field(
         metadata=spec(Array(Struct(SharedAction), 0, 256), "the moves' statistics")
+    )
+
+
+# -- wire messages: pushing together -------------------------------------------------
+
+#: Robots named in one push: the widest row of e-pucks the scenes hold, and then some.
+MAX_TEAM = 8
+
+
+class TaskPhase(enum.Enum):
+    """What the leader asks of the robots of one push (``TeamTask.phase``)."""
+
+    APPROACH = "approach"  # drive to your slot, face the push, say when you are there
+    PUSH = "push"  # push at full speed from ``start_ns`` for ``duration_s``, then stop
+    HOLD = "hold"  # stop where you are and wait (the push is called off)
+
+
+class TeamPhase(enum.Enum):
+    """How far a member got with the leader's task (``TeamReport.phase``)."""
+
+    WAITING = "waiting"  # following the obstruction, no part in the current push
+    APPROACHING = "approaching"  # on the way to its slot
+    READY = "ready"  # at its slot (or as near as it got), facing the push
+    PUSHING = "pushing"  # pushing
+    DONE = "done"  # pushed and stopped
+
+
+@struct_type
+@dataclass(frozen=True)
+class SlotPose:
+    """Where one robot of a push starts it: its slot, facing the push."""
+
+    x_m: float = field(metadata=spec(_POSITION, "slot x, m"))
+    y_m: float = field(metadata=spec(_POSITION, "slot y, m"))
+    yaw_rad: float = field(metadata=spec(Float(-math.pi, math.pi), "heading of the push, rad"))
+
+
+@message_type("onboard.TeamTask", wire=True)
+@dataclass(frozen=True)
+class TeamTask:
+    """The leader of an obstruction (in ``term``) tells its team its part in push
+    ``seq`` of the term: ``robots[j]`` starts it from ``slots[j]`` (from the push's
+    right to its left). Sent when the phase changes and again every half second."""
+
+    obstruction_id: str = field(metadata=spec(_OBSTRUCTION_ID, "the obstruction's id"))
+    term: int = field(metadata=spec(_TERM, "the leader's term"))
+    seq: int = field(metadata=spec(_TERM, "the push's number in the term, from 1"))
+    phase: TaskPhase = field(metadata=spec(Choice(TaskPhase), "what the robots do now"))
+    action: str = field(metadata=spec(_ACTION_NAME, "the push's name (actions.py)"))
+    robots: tuple[str, ...] = field(
+        metadata=spec(Array(_ROBOT_ID, 1, MAX_TEAM), "the robots that push, slot by slot")
+    )
+    slots: tuple[SlotPose, ...] = field(
+        metadata=spec(Array(Struct(SlotPose), 1, MAX_TEAM), "each robot's slot")
+    )
+    duration_s: float = field(metadata=spec(Float(0.0, 60.0), "how long to push, s"))
+    start_ns: int = field(
+        default=0,
+        metadata=spec(Int(0, _INT63), "PUSH: when every robot starts pushing, ns of the clock"),
+    )
+
+
+@message_type("onboard.TeamReport", wire=True)
+@dataclass(frozen=True)
+class TeamReport:
+    """A member of an obstruction's team: where it is, and how far it got with push
+    ``seq`` of ``term`` (0: none yet). Sent when its phase changes and every 0.25 s."""
+
+    obstruction_id: str = field(metadata=spec(_OBSTRUCTION_ID, "the obstruction's id"))
+    term: int = field(metadata=spec(_TERM, "the member's term of the obstruction"))
+    seq: int = field(metadata=spec(_TERM, "the push it is taking part in, 0 for none"))
+    phase: TeamPhase = field(metadata=spec(Choice(TeamPhase), "how far it got"))
+    x_m: float = field(metadata=spec(_POSITION, "its pose: x, m"))
+    y_m: float = field(metadata=spec(_POSITION, "its pose: y, m"))
+    yaw_rad: float = field(metadata=spec(Float(-math.pi, math.pi), "its pose: heading, rad"))
+    arrived: bool = field(
+        default=False, metadata=spec(Bool(), "READY: it reached its slot (else as near as it got)")
     )
 
 

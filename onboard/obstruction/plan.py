@@ -73,17 +73,26 @@ def scene_from_document(doc: Any, *, source: str) -> ObstructionScene:
     return ObstructionScene.from_dict(doc, source=source)
 
 
+#: Where in a scenarios folder the cooperative scenarios are (outside the suite: they
+#: need several robots, so the suite's one-robot benchmarks do not take them).
+COOPERATIVE_FOLDER = "cooperative"
+
+
 def load_scene(name_or_path: str, scenarios_dir: str | Path | None = None) -> ObstructionScene:
     """A scene from a JSON file, or by name from ``scenarios_dir`` (default: the shipped
-    suite, :func:`onboard.paths.scenarios_dir`), read by :func:`read_scene`."""
+    suite, :func:`onboard.paths.scenarios_dir`) or its ``cooperative/`` folder, read by
+    :func:`read_scene`."""
     from onboard.paths import scenarios_dir as default_scenarios
 
     folder = Path(scenarios_dir) if scenarios_dir is not None else default_scenarios()
     p = Path(name_or_path)
     if not p.suffix:
         p = folder / f"{name_or_path}.json"
+        if not p.exists() and (folder / COOPERATIVE_FOLDER / p.name).exists():
+            p = folder / COOPERATIVE_FOLDER / p.name
     if not p.exists():
         known = sorted(q.stem for q in folder.glob("*.json"))
+        known += sorted(q.stem for q in (folder / COOPERATIVE_FOLDER).glob("*.json"))
         hint = f"known in {folder}: {', '.join(known)}"
         if not known:
             hint = f"{folder} holds no scenarios; `sim-hw scenarios --export {folder}` writes them"

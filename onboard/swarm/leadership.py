@@ -25,8 +25,9 @@ The protocol, per obstruction
 * **Order of robots.** A robot is better than another when its bid is higher; equal
   bids are broken by robot id, the **lower id (in string order) winning**.
 * **Standing.** A robot without a leader waits ``bid_window_s`` after it noticed (so
-  the bids arrive), plus ``stagger_s`` for each live robot that bids better than it
-  (live: heard from within a lease and its liveliness token not gone), and defers while
+  the bids arrive; no longer once it holds every member's bid), plus ``stagger_s`` for
+  each live robot that bids better than it (live: heard from within a lease and its
+  liveliness token not gone), and defers while
   a better robot campaigns (and gives up its own pre-vote campaign when a better robot
   stands for the same term). Then it asks for **pre-votes** for the next term
   (``SwarmCampaign`` with ``prevote``): a pre-vote changes nobody's state. A robot
@@ -1169,9 +1170,11 @@ class Leadership:
         """When a leaderless follower may stand, as things are now (None: not leaderless)."""
         if e.role is not Role.FOLLOWER or e.leader is not None or e.leaderless_since_ns is None:
             return None
+        # The window is for the bids to arrive: it ends once every member's bid is in.
+        window = 0 if all(m in e.bids for m in self.members) else self.bid_window_ns
         return max(
             self._promise(e),
-            e.leaderless_since_ns + self.bid_window_ns + self._rank(e) * self.stagger_ns,
+            e.leaderless_since_ns + window + self._rank(e) * self.stagger_ns,
             e.defer_until_ns,
             e.next_stand_ns,
         )
