@@ -14,10 +14,11 @@ $(STAMP): pyproject.toml
 .PHONY: install demo test test-quick lint experience fuzz
 install: $(STAMP)
 
-# The main job on its embedded default: the emulated world and one robot's daemon as
-# separate processes on loopback zenoh, until the robot has cleared its way.
+# The main job on its embedded default: the emulated world and three robots' daemons as
+# separate processes on loopback zenoh; they elect a leader, which plans a push of all
+# three side by side, and push the box that blocks them together.
 demo: $(STAMP)
-	$(BIN)/onboard demo --robots 1
+	$(BIN)/onboard demo
 
 # The whole suite on every core (pytest-xdist); CI runs this.
 test: $(STAMP)

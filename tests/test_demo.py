@@ -45,32 +45,43 @@ def test_the_demo_clears_its_way_and_leaves_a_recording_that_replays(run_process
 
 
 @pytest.mark.slow
-def test_three_robots_elect_one_leader_that_clears_and_every_recording_replays(
-    run_process, tmp_path
-):
-    """Three daemons on one obstruction: one election (one leader, one term), only the
-    leader pushes, the followers wait and then drive to the goal, and each daemon's
-    recording (its swarm messages and peers' liveliness included) replays identically."""
+def test_the_main_job_three_robots_elect_a_leader_and_push_the_box_together(run_process, tmp_path):
+    """``onboard demo`` on its defaults: three daemons on a box none of them moves
+    alone. One election (one leader, one term); the leader plans for the three of them
+    and asks for a push of three side by side; every robot pushes, once, with the
+    others; all reach the goal; each daemon's recording (its swarm and team messages,
+    peers' liveliness) replays identically."""
     out = tmp_path / "demo"
-    argv = [sys.executable, "-m", "onboard", "demo", "--robots", "3", "--out", str(out)]
+    argv = [sys.executable, "-m", "onboard", "demo", "--out", str(out)]
     r = run_process([*argv, "--json"], timeout_s=300)
     assert r.returncode == 0, r.stderr[-3000:]
     doc = json.loads(r.stdout)
+    assert doc["scenario"] == "cooperative-box" and len(doc["robots"]) == 3
     assert doc["cleared"] and doc["failed"] == []
     per = doc["per_robot"]
     assert all(p["at_goal"] for p in per.values())
-    pushers = [rid for rid, p in per.items() if p["pushes"] > 0]
-    assert len(pushers) == 1, per
+    planners = [rid for rid, p in per.items() if p["plans"] > 0]
+    assert len(planners) == 1, per
+    assert all(p["pushes"] >= 1 for p in per.values()), per
     leaders: set[tuple[str, int]] = set()
+    joint: list[list[str]] = []
+    went = 0
     for rid, files in doc["files"].items():
         recordings = [f for f in files if f.endswith(".mcap")]
         for m in read_messages(recordings[0]):
             if m.topic == "/decisions/swarm_leader":
                 leaders.add((m.payload["leader"], m.payload["term"]))
+            elif m.topic == "/decisions/plan":
+                joint += [a["robots"] for a in m.payload["actions"] if len(a["robots"]) > 1]
+            elif m.topic == "/decisions/team_go":
+                went += 1
         report = replay(recordings)
         assert report.identical, (rid, report.first_difference)
-    assert leaders == {(pushers[0], 1)}
+    assert leaders == {(planners[0], 1)}
+    assert joint and sorted(joint[0]) == sorted(per), joint
+    assert went >= 1
     timeline = Path(doc["timeline"]).read_text().splitlines()[1:]
     times = [float(line.split(" s ")[0]) for line in timeline]
     assert times == sorted(times) and {line.split()[2] for line in timeline} == set(per)
     assert any(" leads obs-" in line and "in term 1" in line for line in timeline)
+    assert any("all push together" in line for line in timeline)

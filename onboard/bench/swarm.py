@@ -15,12 +15,14 @@ From each daemon's recording (decisions are stamped with sim time) it reads: the
 report of the obstruction (alone: the blockage), the leader's election, its first plan
 and the clearance, each in sim seconds after the report; the imagined pushes of the
 leader's searches; the bids; and the messages each robot published per second of sim
-time (all of them, and the leadership protocol's). A daemon neither votes nor stands for
-one lease after it starts, and the world starts with the daemons, so the election is
-also reported from the later of the report and the end of that lease. Targets: a leader
-within 200 ms of sim time of the report for 3 and 5 robots; with shared experience, at most half the
-imagined pushes. Scenes with fewer start poses than robots get more, in the start
-region (written to a scene file beside the run, read back by the scene reader).
+time (all of them, and the leadership protocol's). A daemon that restored an open
+election neither votes nor stands for one lease after it starts, so the election is also
+reported from the later of the report and the end of that lease (the same as from the
+report when no daemon restored one). Run k plans with seed ``--seed`` + k. Targets: a
+leader within 200 ms of sim time of the report for 3 and 5 robots; with shared
+experience, at most half the imagined pushes. Scenes with fewer start poses than robots
+get more, in the start region (written to a scene file beside the run, read back by the
+scene reader).
 """
 
 from __future__ import annotations
@@ -118,8 +120,8 @@ def _one(result: Any) -> dict[str, Any]:
     else:  # alone: the robot that planned leads itself
         planners = [rid for rid, ds in per.items() if any(k == "plan" for k, _, _ in ds)]
         leader, term, t_leader = (planners[0] if planners else None), 0, t_report
-    # Every daemon neither votes nor stands for one lease after it starts (it may have
-    # promised a lease before a crash): an election cannot end before the last of them.
+    # A daemon that restored an open election neither votes nor stands for one lease after
+    # it starts (it may have promised a lease before a crash): no election ends before.
     quiet = [int(d["quiet_until_ns"]) for ds in per.values() for k, _, d in ds
              if k == "swarm_start"]  # fmt: skip
     t_open = max([t_report, *quiet]) if t_report is not None and quiet else t_report
@@ -192,7 +194,7 @@ def run(args: argparse.Namespace) -> int:
                 r = run_demo(
                     scenario=scenario, robots=n, out=out, budget_s=args.budget_s,
                     timeout_s=args.timeout_s, fresh=fresh, picture=False, quiet=True,
-                    seed_experience=str(empty),
+                    seed_experience=str(empty), seed=args.seed + k,
                 )  # fmt: skip
                 pair[phase] = _one(r)
             a, b = pair["without"]["imagined_pushes"], pair["with_shared"]["imagined_pushes"]
@@ -234,6 +236,7 @@ def run(args: argparse.Namespace) -> int:
         "config": {
             "robots": counts,
             "runs": args.runs,
+            "seed": args.seed,
             "scenario": args.scenario,
             "budget_s": args.budget_s,
         },
@@ -275,6 +278,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--robots", default="1,3,5", help="robot counts (default %(default)s)")
     p.add_argument("--runs", type=int, default=2, help="runs per count (default %(default)s)")
+    p.add_argument(
+        "--seed", type=int, default=0,
+        help="planning seed of the first run; run k uses seed + k (default %(default)s)",
+    )  # fmt: skip
     p.add_argument("--scenario", default="two-boxes", help="scenario (default %(default)s)")
     p.add_argument("--budget-s", type=float, default=2.0, help="planning budget (default 2)")
     p.add_argument("--timeout-s", type=float, default=300.0, help="per demo (default 300)")

@@ -7,6 +7,7 @@ import argparse
 from typing import Any
 
 from onboard.console import emit_json
+from onboard.daemon.demo import DEMO_ROBOTS, DEMO_SCENARIO, DEMO_TEAM_SCENARIO, default_scenario
 
 __all__ = ["register"]
 
@@ -70,11 +71,17 @@ def register(commands: argparse._SubParsersAction) -> None:
         "each push, replans) until every robot has cleared its way and reached its goal, "
         "then stop them and write each robot's recording and a before/after picture. Exit "
         "status 0 when cleared, 1 when not.",
-        epilog="example: onboard demo --robots 1 --json",
+        epilog="examples: onboard demo (three robots push a box none of them moves alone); "
+        "onboard demo --robots 1 --json",
     )
-    demo.add_argument("--robots", type=int, default=1, help="robots (default 1)")
     demo.add_argument(
-        "--scenario", default="two-boxes", help="scenario name or scene file (default two-boxes)"
+        "--robots", type=int, default=DEMO_ROBOTS, help=f"robots (default {DEMO_ROBOTS})"
+    )
+    demo.add_argument(
+        "--scenario",
+        default=None,
+        help=f"scenario name or scene file (default: {DEMO_TEAM_SCENARIO} for three robots or "
+        f"more, which takes a joint push of three; {DEMO_SCENARIO} for one or two)",
     )
     demo.add_argument(
         "--out", default="out/demo", metavar="DIR", help="output folder (default out/demo)"
@@ -90,6 +97,11 @@ def register(commands: argparse._SubParsersAction) -> None:
     demo.add_argument(
         "--timeout-s", type=float, default=300.0, help="give up after this long (default 300)"
     )
+    demo.add_argument(
+        "--seed", type=int, default=0,
+        help="the daemons' planning seed (planning.seed; default 0): the same seed, the "
+        "same searches",
+    )  # fmt: skip
     demo.add_argument(
         "--fresh",
         action="store_true",
@@ -121,7 +133,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from onboard.daemon.demo import run_demo
 
     result = run_demo(
-        scenario=args.scenario,
+        scenario=args.scenario or default_scenario(args.robots),
         robots=args.robots,
         out=args.out,
         speed=args.speed,
@@ -129,6 +141,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         timeout_s=args.timeout_s,
         fresh=args.fresh,
         quiet=args.json and args.quiet,
+        seed=args.seed,
     )
     if args.json:
         emit_json(result.to_dict())

@@ -34,16 +34,36 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from onboard.clock import SystemClock
 from onboard.errors import ConfigError, OnboardError, OutputError
 from onboard.messages import keys
 from onboard.messages.types import DaemonState, DaemonStatus
-from onboard.transport.base import LivelinessEvent, Received
-from onboard.transport.zenoh import ZenohConfig, ZenohTransport, free_loopback_port
 
-__all__ = ["DemoResult", "run_demo"]
+if TYPE_CHECKING:
+    from onboard.transport.base import LivelinessEvent, Received
+
+__all__ = [
+    "DEMO_ROBOTS",
+    "DEMO_SCENARIO",
+    "DEMO_TEAM_SCENARIO",
+    "DemoResult",
+    "default_scenario",
+    "run_demo",
+]
+
+#: The main job: three e-pucks on a box that only the three of them, side by side, move.
+DEMO_ROBOTS = 3
+DEMO_TEAM_SCENARIO = "cooperative-box"
+#: With one or two robots (which cannot move that box): two boxes one robot clears.
+DEMO_SCENARIO = "two-boxes"
+
+
+def default_scenario(robots: int) -> str:
+    """The demo's scenario for ``robots`` when none is named."""
+    return DEMO_TEAM_SCENARIO if robots >= 3 else DEMO_SCENARIO
+
 
 _STOP_TIMEOUT_S = 20.0
 _START_TIMEOUT_S = 60.0
@@ -83,6 +103,7 @@ def _write_config(
     listen: int | None = None,
     members: tuple[str, ...] = (),
     seed_experience: str = "",
+    seed: int = 0,
 ) -> Path:
     """One daemon's configuration. Peers with scouting off route nothing for each other:
     in a swarm every daemon listens on its own port and connects to those before it."""
@@ -99,7 +120,7 @@ def _write_config(
         f"[state]\ndir = {_toml_str(str(state))}\n\n"
         f"[world]\nscenario = {_toml_str(scenario)}\n\n"
         f"[zenoh]\n{zenoh}\n"
-        f"[planning]\nbudget_s = {budget_s!r}\n"
+        f"[planning]\nbudget_s = {budget_s!r}\nseed = {int(seed)}\n"
         f"{swarm}"
     )
     return path
@@ -127,8 +148,8 @@ class _Pipe(threading.Thread):
 
 def run_demo(
     *,
-    scenario: str = "two-boxes",
-    robots: int = 1,
+    scenario: str | None = None,
+    robots: int = DEMO_ROBOTS,
     out: str | Path = "out/demo",
     speed: float = 0.0,
     budget_s: float = 2.0,
@@ -137,6 +158,7 @@ def run_demo(
     picture: bool = True,
     quiet: bool = False,
     seed_experience: str = "",
+    seed: int = 0,
 ) -> DemoResult:
     """Run the demo (module docstring); the result."""
     if robots < 1:
@@ -145,6 +167,10 @@ def run_demo(
         raise ConfigError("times must be positive (and --speed 0 or more)", subject="--timeout-s")
     from onboard.obstruction.plan import load_scene
 
+    # The wire is loaded when a demo runs, not when the command line is read.
+    from onboard.transport.zenoh import ZenohConfig, ZenohTransport, free_loopback_port
+
+    scenario = scenario or default_scenario(robots)
     scene = load_scene(scenario)  # a bad scenario is refused before anything starts
     if len(scene.robots) < robots:
         raise ConfigError(
@@ -225,7 +251,7 @@ def run_demo(
             cfg = _write_config(
                 out_dir, rid, scenario, (port, monitor_port, *peer_ports[:i]), budget_s,
                 listen=peer_ports[i] if swarm else None, members=tuple(ids) if swarm else (),
-                seed_experience=seed_experience,
+                seed_experience=seed_experience, seed=seed,
             )  # fmt: skip
             argv = [sys.executable, "-m", "onboard", "run", "--config", str(cfg)]
             proc = subprocess.Popen(
