@@ -144,6 +144,8 @@ _FROM_PEERS = frozenset(
     {keys.Topic.EXPERIENCE, keys.Topic.OBSERVED, keys.Topic.TEAM_TASK, keys.Topic.TEAM_REPORT}
 )
 _SNAP_M = 0.02  # a robot that touches an object starts its path from the nearest free cell
+_PEER_POSE_FRESH_S = 1.0  # a peer's pose older than this is not avoided
+_PEER_SIDES = 12  # a peer's footprint on the map: a regular polygon round its body
 
 
 class Outputs(Protocol):
@@ -259,6 +261,7 @@ class DaemonLogic:
         self._lease_since_ns: int | None = None  # when this robot last took a lease
         self._reported: tuple[TeamPhase, int] | None = None  # the last report's phase, seq
         self._record: dict[str, Any] | None = None  # the push just made, until judged
+        self._peer_poses: dict[str, tuple[Pose2D, int]] = {}  # member -> pose, when heard
 
     # -- inputs ---------------------------------------------------------------------------
     def on_message(self, key: str, envelope: Envelope, received_ns: int) -> None:
@@ -300,6 +303,11 @@ class DaemonLogic:
                 self._on_map(key, body, t, own=False)
             return
         if parsed.robot_id != self.robot_id:
+            robot = parsed.robot_id
+            if isinstance(body, PoseEstimate) and robot in self.members:
+                # A member's localisation: where it is, so that paths go round it.
+                self._peer_poses[robot] = (Pose2D(body.x_m, body.y_m, body.yaw_rad), t)
+                return
             self.out.reject(key, t, OtherRobotError(key, f"not for {self.robot_id}"))
             return
         if isinstance(body, HardwareState):
@@ -540,7 +548,9 @@ class DaemonLogic:
             elif part is None or part.seq != task.seq:
                 self._drop_part()
                 if task.phase is TaskPhase.APPROACH:
-                    self._part = self._new_part(task.seq, task.slots[j], task.duration_s)
+                    self._part = self._new_part(
+                        task.seq, task.slots[j], task.duration_s, task.robots
+                    )
                     self.out.decide(
                         "team_part",
                         now,
@@ -557,16 +567,21 @@ class DaemonLogic:
                 self.pushes += 1  # its share of the push: it cleared the way with the others
         self._report(oid, view.term if view is not None else 0, now)
 
-    def _new_part(self, seq: int, slot: Any, duration_s: float) -> MemberPart:
-        """This robot's part in push ``seq``: its path to ``slot`` on its own fused map."""
-        pose = self.hw.pose()
+    def _new_part(
+        self, seq: int, slot: Any, duration_s: float, pushers: tuple[str, ...] = ()
+    ) -> MemberPart:
+        """This robot's part in push ``seq``: its path to ``slot`` on its own fused map,
+        round the robots that wait (not the ``pushers``, whose slots are beside its own)."""
         polys = [o.footprint() for o in self.fused_objects()]
-        reach = self.evaluator.reachable(
-            polys, (pose.x_m, pose.y_m), (slot.x_m, slot.y_m), snap_m=_SNAP_M, with_path=True
-        )
+        pose = self.hw.pose()
         path = None
-        if reach.reachable and reach.path is not None:
-            path = np.asarray(reach.path, dtype=float)
+        for cmap in self._obstacle_maps(self.evaluator, polys, pushers):
+            reach = self.evaluator.reachable(
+                cmap, (pose.x_m, pose.y_m), (slot.x_m, slot.y_m), snap_m=_SNAP_M, with_path=True
+            )
+            if reach.reachable and reach.path is not None:
+                path = np.asarray(reach.path, dtype=float)
+                break
         return MemberPart(self.hw, seq, slot, path, duration_s)
 
     def _drop_part(self) -> None:
@@ -636,6 +651,30 @@ class DaemonLogic:
                 rep = heard[0]
                 out.append(Pose2D(rep.x_m, rep.y_m, rep.yaw_rad))
         return out
+
+    # -- going round the other robots -----------------------------------------------------
+    def _peer_footprints(self, exclude: tuple[str, ...] = ()) -> list[np.ndarray]:
+        """The members' bodies where their localisation last put them (within
+        _PEER_POSE_FRESH_S), as polygons for the path planner; ``exclude`` not."""
+        now, fresh = self._t(), ns_from_s(_PEER_POSE_FRESH_S)
+        r = self.spec.body_radius_m / math.cos(math.pi / _PEER_SIDES)  # the disc inside
+        angles = np.linspace(0.0, 2 * math.pi, _PEER_SIDES, endpoint=False)
+        ring = np.stack([np.cos(angles), np.sin(angles)], axis=1) * r
+        return [
+            ring + np.array([p.x_m, p.y_m])
+            for rid, (p, t) in sorted(self._peer_poses.items())
+            if rid != self.robot_id and rid not in exclude and now - t <= fresh
+        ]
+
+    def _obstacle_maps(
+        self, evaluator: UtilityEvaluator, polys: list[np.ndarray], exclude: tuple[str, ...] = ()
+    ) -> list[Any]:
+        """Clearance maps to plan a drive on, in order of preference: round the objects
+        ``polys`` and the other robots (but ``exclude``); round the objects alone, for when
+        the robots leave no way (they move, the objects do not)."""
+        peers = self._peer_footprints(exclude) if self.members else []
+        maps = [evaluator.clearance(polys + peers)] if peers else []
+        return [*maps, evaluator.clearance(polys)]
 
     def _drive_on(self, detail: str) -> None:
         """The way is open without (further) pushes: on to the goal, cleared if this
@@ -957,7 +996,7 @@ class DaemonLogic:
         )  # fmt: skip
         j = slot_index(tp.task("", 0), self.robot_id)
         if j is not None:
-            self._part = self._new_part(tp.seq, tp.slots[j], tp.duration_s)
+            self._part = self._new_part(tp.seq, tp.slots[j], tp.duration_s, robots)
         self.out.decide(
             "team_task",
             now,
@@ -1204,14 +1243,18 @@ class DaemonLogic:
         pose = self.hw.pose()
         polys = [o.footprint() for o in self.fused_objects()]
         goal, reach = (0.0, 0.0), None
+        # Round the other robots first (a point of the goal region another robot stands
+        # on is not driven to), round the objects alone when the robots leave no way.
         # After a push (or a bump on the way) the robot touches an object: the drive
         # starts from the nearest free cell, 3 cm away as the imagination's approaches
         # do, or up to a robot's width when it is pressed into a corner of footprints.
-        for evaluator in (self.roomy, self.evaluator):
+        plans = [(self.roomy, m) for m in self._obstacle_maps(self.roomy, polys)]
+        for evaluator, cmap in (*plans, (self.evaluator, None)):
+            cmap = cmap if cmap is not None else evaluator.clearance(polys)
             for snap_m in (0.03, 0.06, self.spec.width_m):
                 for goal in self._goal_points():
                     reach = evaluator.reachable(
-                        polys, (pose.x_m, pose.y_m), goal, snap_m=snap_m, with_path=True
+                        cmap, (pose.x_m, pose.y_m), goal, snap_m=snap_m, with_path=True
                     )
                     if reach.reachable and reach.path is not None:
                         return goal, reach

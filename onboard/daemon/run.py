@@ -247,6 +247,9 @@ class Daemon:
             subscribe(keys.all_robots(keys.Topic.EXPERIENCE))
             subscribe(keys.all_robots(keys.Topic.OBSERVED))
             subscribe(keys.all_team())
+            for peer in self.logic.members:
+                if peer != rid:
+                    subscribe(keys.pose(peer))  # where the others are: paths go round them
             self._handles.append(
                 self.transport.subscribe_liveliness(
                     keys.all_robots(keys.Topic.ALIVE), self._enqueue, history=True
