@@ -263,9 +263,9 @@ def session() -> PlanningSession:
 
 class _Team:
     """Three daemons' logic on cooperative-box, each at its start pose with the box in
-    its map. :meth:`period` gives each its hardware state, pose, map and clock tick, then
-    routes what each published on a swarm or team key to the others (``drop(key, body,
-    receiver)`` true: not delivered)."""
+    its map. :meth:`period` gives each its hardware state, map and clock tick and every
+    robot's pose (as sim-hw publishes them), then routes what each published on a swarm
+    or team key to the others (``drop(key, body, receiver)`` true: not delivered)."""
 
     def __init__(self, session: PlanningSession) -> None:
         self.scene = load_scene("cooperative-box")
@@ -311,7 +311,9 @@ class _Team:
                 continue
             p = self.scene.robots[i]
             self.send(r, keys.hw_state(r), _STATE)
-            self.send(r, keys.pose(r), PoseEstimate(p.x_m, p.y_m, p.yaw_rad, _POSE_COV))
+            pose = PoseEstimate(p.x_m, p.y_m, p.yaw_rad, _POSE_COV)
+            for to in self.up:  # every member hears every robot's localisation
+                self.send(to, keys.pose(r), pose)
             self.send(r, keys.object_map(r), ObjectMap(self.objects))
             self.send(r, keys.SIM_CLOCK, SimClockTick(self.now_ns))
         for r in IDS:

@@ -262,6 +262,7 @@ class DaemonLogic:
         self._reported: tuple[TeamPhase, int] | None = None  # the last report's phase, seq
         self._record: dict[str, Any] | None = None  # the push just made, until judged
         self._peer_poses: dict[str, tuple[Pose2D, int]] = {}  # member -> pose, when heard
+        self._drive_goal: tuple[float, float] | None = None  # where the drive to the goal ends
 
     # -- inputs ---------------------------------------------------------------------------
     def on_message(self, key: str, envelope: Envelope, received_ns: int) -> None:
@@ -1308,7 +1309,15 @@ class DaemonLogic:
                      "objects": [o.spec.object_id for o in self.fused_objects()]},
                 )  # fmt: skip
                 return
+            if self._drive is not None and goal != self._drive_goal:
+                # Another robot now stands on (or by) the point it was driving to: on to
+                # the free point the check found instead.
+                self._drive.stop()
+                self._drive = None
+                self.out.decide("drive", self._t(), {"outcome": "its point is taken",
+                                                     "retry": True})  # fmt: skip
             if self._drive is None:
+                self._drive_goal = goal
                 self._drive = FollowPath(
                     self.hw, np.asarray(reach.path, dtype=float), name="to the goal"
                 )
