@@ -253,7 +253,7 @@ class DaemonLogic:
         # Pushing together (onboard.daemon.team).
         self._alive: set[str] = set()  # members whose liveliness token is present
         self._reports: dict[str, tuple[TeamReport, int]] = {}  # member -> last, when heard
-        self._task: tuple[str, TeamTask] | None = None  # a follower's: its leader's last
+        self._tasks: dict[str, TeamTask] = {}  # a follower's: each member's last task
         self._part: MemberPart | None = None  # this robot's part in a push
         self._team_push: TeamPush | None = None  # the leader's push under way
         self._seq = 0  # the leader's pushes asked of its team
@@ -529,16 +529,15 @@ class DaemonLogic:
         if why is not None:
             self.out.reject(key, t_ns, ValidationError("body", task.action, why))
             return
-        self._task = (robot, task)  # judged at the tick, against the election's view
+        self._tasks[robot] = task  # judged at the tick, against the election's view
 
     def _follow_task(self, oid: str, view: Any, now: int) -> None:
         """A follower's part in its leader's push (the module :mod:`onboard.daemon.team`):
         only the task of the leader it knows, of its obstruction and current term."""
         task = None
-        if self._task is not None and view is not None:
-            sender, t = self._task
-            if t.obstruction_id == oid and t.term == view.term and view.leader == sender:
-                task = t
+        t = self._tasks.get(view.leader) if view is not None and view.leader else None
+        if t is not None and t.obstruction_id == oid and t.term == view.term:
+            task = t
         part = self._part
         if task is None:
             self._drop_part()
