@@ -139,6 +139,9 @@ _MAX_BACKOFFS = 3  # reversals out of a pocket before the way counts as blocked
 _BACKOFF_S = 1.0
 _BACKOFF_SPEED_FRACTION = 0.3
 _MAPS_TO_START = 2
+# In a swarm a robot starts once it sees every member's liveliness token (its links to
+# them are up, so it hears their bids), or after this long on its clock without.
+_MEMBERS_WAIT_S = 2.0
 _RELAY_PERIOD_S = 0.2  # a robot relays its own object map at most 5 times a second
 _FROM_PEERS = frozenset(
     {keys.Topic.EXPERIENCE, keys.Topic.OBSERVED, keys.Topic.TEAM_TASK, keys.Topic.TEAM_REPORT}
@@ -259,10 +262,11 @@ class DaemonLogic:
         self._seq = 0  # the leader's pushes asked of its team
         self._last_report_ns: int | None = None
         self._lease_since_ns: int | None = None  # when this robot last took a lease
-        self._reported: tuple[TeamPhase, int] | None = None  # the last report's phase, seq
+        self._reported: tuple[TeamPhase, int, int] | None = None  # last report: phase, seq, term
         self._record: dict[str, Any] | None = None  # the push just made, until judged
         self._peer_poses: dict[str, tuple[Pose2D, int]] = {}  # member -> pose, when heard
         self._drive_goal: tuple[float, float] | None = None  # where the drive to the goal ends
+        self._first_ns: int | None = None  # when it first waited for its members
 
     # -- inputs ---------------------------------------------------------------------------
     def on_message(self, key: str, envelope: Envelope, received_ns: int) -> None:
@@ -597,11 +601,11 @@ class DaemonLogic:
         if (
             last is not None
             and now - last < ns_from_s(REPORT_PERIOD_S)
-            and (phase, seq) == self._reported
+            and (phase, seq, term) == self._reported
         ):
             return
         self._last_report_ns = now
-        self._reported = (phase, seq)
+        self._reported = (phase, seq, term)
         pose = self.hw.pose()
         self.out.publish(
             keys.robot_key(self.robot_id, keys.Topic.TEAM_REPORT),
@@ -766,7 +770,12 @@ class DaemonLogic:
         self._last_tick_ns = self.now_ns
         s = self.state
         if s is DaemonState.STARTING:
-            if self.hw.has_pose and self.hw.has_state and self._maps >= _MAPS_TO_START:
+            if (
+                self.hw.has_pose
+                and self.hw.has_state
+                and self._maps >= _MAPS_TO_START
+                and self._members_up()
+            ):
                 self._judge_way()
         elif s is DaemonState.IDLE:
             self._drive_to_goal()
@@ -788,6 +797,18 @@ class DaemonLogic:
             self.leadership.on_tick(self._t())
         self.out.publish(keys.hw_cmd(self.robot_id), self.hw.command())
         self._maybe_status()
+
+    def _members_up(self) -> bool:
+        """In a swarm: every other member's liveliness token is seen, or it waited
+        _MEMBERS_WAIT_S since its clock started; alone: always."""
+        if not self.members or set(self.members) - {self.robot_id} <= self._alive:
+            return True
+        if self._first_ns is None:
+            self._first_ns = self._t()
+        if self._t() - self._first_ns < ns_from_s(_MEMBERS_WAIT_S):
+            self.detail = "waiting for the members' liveliness tokens"
+            return False
+        return True
 
     def _lost_lease(self) -> None:
         if self._executor is not None:
