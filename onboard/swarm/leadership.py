@@ -461,6 +461,7 @@ class _Election:
     leader_contact_ns: int = 0
     promise_until_ns: int = 0  # no pre-vote, no vote before (a lease promised to a leader)
     leaderless_since_ns: int | None = None
+    bids_complete_ns: int | None = None  # when it first held every member's bid
     defer_until_ns: int = 0
     next_stand_ns: int = 0
     next_bid_ns: int = 0
@@ -1170,11 +1171,18 @@ class Leadership:
         """When a leaderless follower may stand, as things are now (None: not leaderless)."""
         if e.role is not Role.FOLLOWER or e.leader is not None or e.leaderless_since_ns is None:
             return None
-        # The window is for the bids to arrive: it ends once every member's bid is in.
-        window = 0 if all(m in e.bids for m in self.members) else self.bid_window_ns
+        # The window is for the bids to arrive: it ends once every member's bid is in, and
+        # the stagger by rank then counts from when they were (so robots that noticed the
+        # obstruction at different times still stand one after the other, best first).
+        if e.bids_complete_ns is None and all(m in e.bids for m in self.members):
+            e.bids_complete_ns = self.now_ns
+        if e.bids_complete_ns is not None:
+            since = max(e.bids_complete_ns, e.leaderless_since_ns)
+        else:
+            since = e.leaderless_since_ns + self.bid_window_ns
         return max(
             self._promise(e),
-            e.leaderless_since_ns + window + self._rank(e) * self.stagger_ns,
+            since + self._rank(e) * self.stagger_ns,
             e.defer_until_ns,
             e.next_stand_ns,
         )
