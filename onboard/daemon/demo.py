@@ -436,14 +436,17 @@ def _picture(log: _RunLog, source: Path, path: Path, rid: str) -> Path | None:
     index = max((p["plan"] for p in pushes), default=0)
     plan = next(p for p in plans if p["index"] == index)
     scene = _scene_of(plan, source)
-    before = after = Imagination(scene).initial_state()  # geometry only: no world opened
+    # Geometry only (no world opened); a team's plan shows every robot of the team.
+    before = after = Imagination(scene, robots=len(scene.robots)).initial_state()
     last = next((p for p in reversed(pushes) if p["plan"] == index), None)
     if last is not None:
         obs = last["observed"]
+        robots = [Pose2D(*r) for r in obs.get("robots", [obs["robot"]])]
         after = ImaginedState(
             tuple(tuple(p) for p in obs["positions_m"]),
             tuple(tuple(q) for q in obs["orientations_xyzw"]),
-            Pose2D(*obs["robot"]),
+            robots[0],
+            tuple(robots[1:]),
         )  # type: ignore[arg-type]
     return draw_plan(
         scene, before, after, path, title=f"{rid}: {scene.name}", actions=plan["actions"]

@@ -1439,16 +1439,15 @@ class _SwarmOutputs:
 
 
 def _state_doc(state: ImaginedState) -> dict[str, Any]:
-    return {
+    doc = {
         "positions_m": [[round(v, 4) for v in p] for p in state.positions_m],
         "orientations_xyzw": [[round(v, 6) for v in q] for q in state.orientations_xyzw],
         "yaw_deg": [round(math.degrees(yaw_from_quat(q)), 2) for q in state.orientations_xyzw],
-        "robot": [
-            round(state.robot.x_m, 4),
-            round(state.robot.y_m, 4),
-            round(state.robot.yaw_rad, 4),
-        ],
+        "robot": _pose_doc(state.robot),
     }
+    if state.other_robots:  # a team's: every robot, this one first
+        doc["robots"] = [_pose_doc(r) for r in state.robots]
+    return doc
 
 
 def _pose_doc(p: Pose2D) -> list[float]:
