@@ -118,9 +118,18 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from onboard.errors import OutputError
+    from onboard.errors import ConfigError, OutputError
     from sim_hw.scenarios import describe, draw_scenario, scenario, scenario_names
 
+    if args.generate is not None:
+        return _generate_family(args)
+    given = [f for f in ("--seed", "--out", "--force", "--workers") if _given(args, f)]
+    if given:
+        raise ConfigError(
+            f"{', '.join(given)} {'goes' if len(given) == 1 else 'go'} only with --generate",
+            subject="sim-hw scenarios",
+            hint="sim-hw scenarios --generate N --seed K --out DIR writes a generated family",
+        )
     scenes = [scenario(n) for n in (args.names or scenario_names())]
     docs = [describe(s) for s in scenes]
     if args.png:
@@ -152,6 +161,75 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
         print(
             f"{d['name']:{width}s}  {len(d['objects']):7d}  {d['heaviest_kg']:11.3f}  "
             f"{d['initial_score']:5.2f}  {d['description']}"
+        )
+    return 0
+
+
+_GENERATE_DEFAULTS = {"--seed": 0, "--out": None, "--force": False, "--workers": 1}
+
+
+def _given(args: argparse.Namespace, flag: str) -> bool:
+    """Whether ``flag`` of ``sim-hw scenarios --generate`` was given another value than
+    its default."""
+    return getattr(args, flag[2:].replace("-", "_")) != _GENERATE_DEFAULTS[flag]
+
+
+def _generate_family(args: argparse.Namespace) -> int:
+    """``sim-hw scenarios --generate N --seed K --out DIR``: a generated scene family."""
+    from onboard.errors import ConfigError
+    from sim_hw.families import generate_family, print_progress
+
+    clash = [f for f, on in (("NAME", args.names), ("--export", args.export)) if on]
+    if clash:
+        raise ConfigError(
+            f"--generate writes its own scenes; it takes no {' or '.join(clash)}",
+            subject="--generate",
+            hint="export the suite and generate a family in two commands",
+        )
+    if args.out is None:
+        raise ConfigError(
+            "--generate needs --out DIR", subject="--out", hint="name a new or empty folder"
+        )
+    report = generate_family(
+        args.generate,
+        args.seed,
+        args.out,
+        force=args.force,
+        workers=args.workers,
+        progress=None if args.json else print_progress,
+    )
+    if args.png:
+        from pathlib import Path
+
+        from onboard.errors import OutputError
+        from onboard.obstruction.plan import read_scene
+        from sim_hw.scenarios import draw_scenario
+
+        out = Path(args.png)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            for f in report.files[:-1]:
+                scene = read_scene(f)
+                draw_scenario(scene, out / f"{scene.name}.png")
+        except OSError as exc:
+            raise OutputError(str(exc), subject=str(out), hint="choose a writable --png") from exc
+    index = report.index
+    if args.json:
+        emit_json(index)
+        return 0
+    classes = ", ".join(f"{n} {c}" for c, n in report.by_class.items())
+    print(
+        f"wrote {index['count']} scenes ({classes}), each with its perturbed and look-alike "
+        f"twin, and family.json to {report.out_dir} in {report.wall_s:.1f} s",
+        file=sys.stderr,
+    )
+    width = max(len(s["name"]) for s in index["scenes"])
+    print(f"{'name':{width}s}  class   objects  score  perturbed  lookalike  witness pushes")
+    for s in index["scenes"]:
+        print(
+            f"{s['name']:{width}s}  {s['class']:6s}  {s['objects']:7d}  {s['initial_score']:5.2f}"
+            f"  {s['perturbed']['initial_score']:9.2f}  {s['lookalike']['initial_score']:9.2f}"
+            f"  {s['witness_pushes']}"
         )
     return 0
 
@@ -353,10 +431,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     sc = cmds.add_parser(
         "scenarios",
-        help="list the obstruction scenarios (json)",
+        help="list the obstruction scenarios, or generate a family of them (json)",
         description="The named obstruction scenarios, easiest first: objects, heaviest "
         "object, initial utility score (widest gap / robot width; every scenario starts "
-        "below 1) and what each is about.",
+        "below 1) and what each is about. With --generate, a generated family instead: N "
+        "scenes with their perturbed and look-alike twins, written to --out.",
     )
     sc.add_argument("names", nargs="*", metavar="NAME", help="only these scenarios")
     sc.add_argument("--json", action="store_true", help="one JSON document on stdout")
@@ -368,6 +447,33 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="DIR",
         help="write each scenario as DIR/NAME.json (what onboard plan reads)",
+    )
+    sc.add_argument(
+        "--generate",
+        type=int,
+        default=None,
+        metavar="N",
+        help="write N generated scenes of the difficulty classes, each with a perturbed and "
+        "a look-alike twin, and DIR/family.json indexing them, to --out DIR (README, "
+        '"Generated scene families")',
+    )
+    sc.add_argument(
+        "--seed", type=int, default=0, metavar="K", help="with --generate: family seed (default 0)"
+    )
+    sc.add_argument(
+        "--out", default=None, metavar="DIR", help="with --generate: a new or empty folder"
+    )
+    sc.add_argument(
+        "--force",
+        action="store_true",
+        help="with --generate: write into a folder that is not empty, replacing the family in it",
+    )
+    sc.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="with --generate: worker processes (default 1; the files do not depend on it)",
     )
     sc.set_defaults(func=_cmd_scenarios)
 
