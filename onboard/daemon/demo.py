@@ -7,7 +7,9 @@ daemons as separate processes on loopback zenoh, until the way is clear.
 2. one ``onboard run`` per robot, each configured by a TOML file written into the
    output folder (its state — experience memory, recordings — under ``OUT/state/<id>``;
    the memory persists between demos unless ``--fresh``, so a second demo recalls the
-   first one's scenes);
+   first one's scenes); with several robots, each listens on its own port and connects
+   to the world's, the demo's and the earlier daemons', and the next starts once the
+   previous one's liveliness token is up (so its links do not wait for zenoh's retry);
 3. the demo listens to the daemons' status on zenoh and prints their progress (state
    changes, recall, plans, each push, replans), until every robot is cleared and at its
    goal, one fails, or the time is up; then it stops the daemons and the world with
@@ -218,9 +220,15 @@ def run_demo(
             statuses[str(rid)] = msg.body
             changed.notify_all()
 
+    daemons_up: set[str] = set()
+
     def on_alive(event: LivelinessEvent) -> None:
         if event.key == keys.SIM_ALIVE and event.alive:
             sim_alive.set()
+        elif event.alive:
+            with changed:
+                daemons_up.add(str(keys.parse(event.key).robot_id))
+                changed.notify_all()
 
     try:
         say(f"demo: {scenario} with {robots} robot(s); world on tcp/127.0.0.1:{port}")
@@ -242,6 +250,7 @@ def run_demo(
                 hint="; ".join(sim_pipe.lines[-3:]) or "run sim-hw serve by hand to see why",
             )  # fmt: skip
         monitor.subscribe_liveliness(keys.SIM_ALIVE, on_alive)
+        monitor.subscribe_liveliness(keys.all_robots(keys.Topic.ALIVE), on_alive)
         monitor.subscribe(keys.all_robots(keys.Topic.STATUS), on_status)
         if not sim_alive.wait(_START_TIMEOUT_S):
             raise OnboardError("the emulated world did not come up", subject="sim-hw serve")
@@ -260,6 +269,14 @@ def run_demo(
             pipe = _Pipe(proc.stderr, "", show=not quiet)
             pipe.start()
             children.append((rid, proc, pipe))
+            if swarm:
+                # The next daemons connect to this one's port: start them once it listens
+                # (its liveliness token is up), or their links wait for zenoh's retry.
+                up_by = time.monotonic() + _START_TIMEOUT_S
+                with changed:
+                    while rid not in daemons_up and proc.poll() is None:
+                        if not changed.wait(timeout=max(0.0, up_by - time.monotonic())):
+                            break
         deadline = time.monotonic() + timeout_s
         with changed:
             while time.monotonic() < deadline:
