@@ -1152,7 +1152,7 @@ class DaemonLogic:
         self._record = None
         k = plan.next_push
         imagined = plan.predicted[k]
-        observed = self.fused_state(plan.scene)
+        observed = self.fused_state(plan.scene, plan.team)
         drift_m = max(
             (
                 math.dist(a[:2], b[:2])
