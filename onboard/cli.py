@@ -194,6 +194,7 @@ _PLAN_FLAGS = {
     "budget_s": "--budget-s",
     "iterations": "--iterations",
     "budget_m": "--budget-m",
+    "guidance": "--guidance",
     "min_recall_q": "--min-recall-q",
     "remember_into": "--remember",
     "remember_mode": "--remember-mode",
@@ -214,6 +215,12 @@ def _load_memories(
         recall_from = ExperienceMemory.load(args.memory, dimensions=dimensions)
     elif args.memory:
         print(f"onboard: --memory is only used by --algo ebtts, not {args.algo}", file=sys.stderr)
+    if args.guidance is not None and args.algo != "ebtts" and not args.remember:
+        print(
+            f"onboard: --guidance is only used by --algo ebtts (and by --remember, for what "
+            f"it keeps), not {args.algo}",
+            file=sys.stderr,
+        )
     keep = None
     if args.remember:
         same = (
@@ -281,6 +288,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
                 budget_m=args.budget_m,
                 stop_on_goal=args.stop_on_goal,
                 memory=memory,
+                guidance=args.guidance or "guided",
                 min_recall_q=args.min_recall_q,
                 remember_into=keep,
                 remember_mode=args.remember_mode,
@@ -327,8 +335,11 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 def _print_plan(result: Any, args: argparse.Namespace) -> None:
     st = result.stats
+    algo = args.algo
+    if algo == "ebtts" and result.request.guidance == "thesis":
+        algo = "ebtts (the thesis' form)"
     print(
-        f"{result.scene.name}: {args.algo} "
+        f"{result.scene.name}: {algo} "
         f"{'reaches' if result.reaches_goal else 'does not reach'} "
         f"the goal, utility {result.initial_utility:.2f} → {result.predicted_utility:.2f}, "
         f"{_plural(len(result.actions), 'push')} ({result.resources_used_m:.2f} of "
@@ -348,7 +359,7 @@ def _print_plan(result: Any, args: argparse.Namespace) -> None:
         else:
             print(
                 f"  recalls nothing: the closest memory, {recall.memory_id}, has "
-                f"q {recall.q:.2f} < {args.min_recall_q:g}"
+                f"q {recall.q:.2f} < {result.request.recall_q:g}"
             )
     if st.first_solution_iteration is not None:
         print(
@@ -376,7 +387,7 @@ def _print_plan(result: Any, args: argparse.Namespace) -> None:
 def _add_plan(commands: argparse._SubParsersAction) -> None:
     from onboard.obstruction.experience import DEFAULT_RECALL_Q
     from onboard.paths import MODELS_DIR_RULE, models_dir, scenarios_dir
-    from onboard.planning import ALGORITHMS
+    from onboard.planning import ALGORITHMS, GUIDANCES
 
     p = commands.add_parser(
         "plan",
@@ -444,11 +455,21 @@ def _add_plan(commands: argparse._SubParsersAction) -> None:
         "--memory", default=None, metavar="FILE", help="experience memory to recall from (ebtts)"
     )
     p.add_argument(
+        "--guidance",
+        default=None,
+        choices=GUIDANCES,
+        help="the form of EBTTS: guided (the default, ours: recall-guided expansion, "
+        f"memories recalled from q = {DEFAULT_RECALL_Q:g}, every scene of a plan "
+        "remembered) or thesis (EBUCT's R·q·e only, every memory weighed by its q, the "
+        "solved scene remembered with its root statistics)",
+    )
+    p.add_argument(
         "--min-recall-q",
         type=float,
-        default=DEFAULT_RECALL_Q,
+        default=None,
         metavar="Q",
-        help="recall a memory only from this similarity on (default %(default)s)",
+        help="recall a memory only from this similarity on (default "
+        f"{DEFAULT_RECALL_Q:g}; with --guidance thesis 0: every memory, weighed by q)",
     )
     p.add_argument(
         "--remember",
@@ -461,10 +482,11 @@ def _add_plan(commands: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--remember-mode",
-        default="path",
+        default=None,
         choices=["path", "root"],
-        help="with --remember: offer every scene along the plan (path, default) or only "
-        "the solved scene with its root statistics (root, as the thesis)",
+        help="with --remember: offer every scene along the plan (path, the default) or "
+        "only the solved scene with its root statistics (root, as the thesis; the "
+        "default with --guidance thesis)",
     )
     p.add_argument(
         "--models",

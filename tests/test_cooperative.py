@@ -199,7 +199,8 @@ def test_a_team_domain_adds_centred_joint_pushes_only_for_what_one_robot_cannot_
         moved = d.apply(s0, PushAction(1, 0, 0.0, 2.0)).state
         assert d.key(moved) != d.key(s0)
         one_robot = Imagination(scene).initial_state()
-        assert d.key(s0)[:-1] == ObstructionDomain(Imagination(scene)).key(one_robot)
+        # The objects' part of the key is the one-robot key's; every robot's position follows.
+        assert d.key(s0)[:-1] == ObstructionDomain(Imagination(scene)).key(one_robot)[:-1]
 
 
 # ----------------------------------------------------------------------- scenario

@@ -1,4 +1,4 @@
-"""onboard bench obstruction: UCT, TTS and EBTTS on the scenario suite.
+"""onboard bench obstruction: UCT, TTS and both forms of EBTTS on the scenario suite.
 
 Per scenario (--names, default every scenario in --scenarios), budget (--budgets)
 and algorithm (--algos), over --seeds seeds: how many seeds solve
@@ -6,28 +6,38 @@ and algorithm (--algos), over --seeds seeds: how many seeds solve
 of imagined pushes to the first solution (each search stops at its first goal), and how
 many solved plans still reach utility ≥ 1 when executed in the emulated world
 (sim-hw execute in a subprocess: onboard never imports sim_hw; with --no-execute, or
-without sim-hw installed, plans are not executed and that column shows "-").
+without sim-hw installed, plans are not executed and that column shows "-"). The
+budgets are wall-clock, so a loaded machine solves less; --iterations and
+--memory-iterations add iteration budgets: with time budgets long enough that these
+end every search, every count is reproducible (the searches are seeded).
+
+EBTTS is run in each form of --guidance (default both, side by side, so that each
+extension's effect is measured): ``thesis``, the thesis' EBTTS (EBUCT's R·q·e in
+selection only, every memory weighed by its q, the solved scenes remembered with their
+root statistics), labelled ``ebtts-thesis``; and ``guided``, ours (recall-guided
+expansion, memories recalled from q = --min-recall-q on, every scene along a solution
+remembered as --memory says), labelled ``ebtts``.
 
 EBTTS recalls from memories of the other benchmarked scenarios only (leave-one-out, so
 a scenario never recalls itself). With ebtts in --algos, each scenario in --names is
-first solved once by TTS (--memory-budget-s) and remembered: with --memory path (the
-default) every scene along its solution, each with the statistics of the actions
-searched from it; with --memory root only the solved scene with its root action
-statistics, as the thesis. A scene is kept only if no memory already held is as close
-as q = 0.8. Memories come only from the scenarios in --names: lookalike recalls
-two-boxes (the same layout with objects that respond alike, the knowledge transfer the
-thesis claims) only when both are benchmarked. A memory is recalled only from
-q = --min-recall-q on.
+first solved once by TTS (--memory-budget-s) and remembered from that one search in
+the forms asked for: for the guided form with --memory path (the default) every scene
+along its solution, each with the statistics of the actions searched from it, with
+--memory root only the solved scene with its root action statistics; for the thesis'
+form always the latter. A scene is kept only if no memory already held is as close as
+q = 0.8. Memories come only from the scenarios in --names: lookalike recalls two-boxes
+(the same layout with objects that respond alike, the knowledge transfer the thesis
+claims) only when both are benchmarked.
 
 With ebtts, each object of a scene is also probed once in the imagination (about 0.5 s
 per object) to describe how it responds as it lies; this happens before planning,
 outside the budget.
 
-The summary compares EBTTS's pushes with TTS's per (scenario, budget) that both solve,
-grouped by the q of the memory closest to the scene: relevant (q ≥ 0.8, a memory of
-this problem up to look-alikes), weak (from --min-recall-q to 0.8: recalled, but not a
-memory of this problem) and none (below --min-recall-q: nothing is recalled, EBTTS
-plans as TTS).
+The summary compares each form's pushes with TTS's (and ours with the thesis') per
+(scenario, budget) that both solve, grouped by the q of the memory closest to the
+scene: relevant (q ≥ 0.8, a memory of this problem up to look-alikes), weak (from the
+form's recall threshold to 0.8: recalled, but not a memory of this problem) and none
+(below it: nothing is recalled, EBTTS plans as TTS).
 """
 
 from __future__ import annotations
@@ -44,7 +54,7 @@ from pathlib import Path
 from typing import Any
 
 from onboard.bench import add_parser
-from onboard.planning import ALGORITHMS
+from onboard.planning import ALGORITHMS, GUIDANCES
 
 __all__ = [
     "format_header",
@@ -57,6 +67,18 @@ __all__ = [
 ]
 
 _DOC_HINT = "write one with `onboard bench obstruction --json > FILE`"
+
+# A row's label: its algorithm, and for the thesis' form of EBTTS "ebtts-thesis" (rows
+# written before the forms existed, and the guided form's, are "ebtts").
+LABELS: tuple[str, ...] = ("uct", "tts", "ebtts-thesis", "ebtts")
+_NAMES = {"uct": "UCT", "tts": "TTS", "ebtts-thesis": "thesis' EBTTS", "ebtts": "EBTTS"}
+
+
+def label(row: dict[str, Any]) -> str:
+    """The row's label in :data:`LABELS`."""
+    if row["algo"] == "ebtts" and row.get("guidance") == "thesis":
+        return "ebtts-thesis"
+    return str(row["algo"])
 
 
 def _median(xs: list[float]) -> float | None:
@@ -99,21 +121,25 @@ def _recall_cell(
 
 def markdown_table(doc: dict[str, Any]) -> str:
     """The benchmark document as README's Markdown table: per scenario and budget, each
-    algorithm's solved seeds and median pushes to the first solution, the executed
-    plans reaching utility ≥ 1 ("—" when the plans were not executed), and the memory
-    EBTTS recalled for the scene (q)."""
+    algorithm's (and EBTTS form's) solved seeds and median pushes to the first
+    solution, the executed plans reaching utility ≥ 1 ("—" when the plans were not
+    executed), and the memory each form of EBTTS recalled for the scene (q)."""
     rows = doc["rows"]
     executed = doc.get("executed", True)  # documents from before the key were executed
-    algos = [a for a in ALGORITHMS if any(r["algo"] == a for r in rows)]
+    labels = [a for a in LABELS if any(label(r) == a for r in rows)]
     cells: dict[tuple[str, float], dict[str, dict[str, Any]]] = {}
     for r in rows:
-        cells.setdefault((r["scenario"], r["budget_s"]), {})[r["algo"]] = r
-    head = ["scenario", "budget"] + [f"{a.upper()} solved · pushes" for a in algos]
-    head += [f"executed ≥ 1 ({'/'.join(a.upper() for a in algos)})", "EBTTS recalls (q)"]
+        cells.setdefault((r["scenario"], r["budget_s"]), {})[label(r)] = r
+    head = ["scenario", "budget"] + [f"{_NAMES[a]} solved · pushes" for a in labels]
+    head.append(f"executed ≥ 1 ({'/'.join(_NAMES[a] for a in labels)})")
+    thesis = "ebtts-thesis" in labels
+    if thesis:
+        head.append("thesis' EBTTS recalls (q)")
+    head.append("EBTTS recalls (q)")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for (scenario, budget), by in cells.items():
         row = [scenario, f"{budget:g} s"]
-        for a in algos:
+        for a in labels:
             r = by.get(a)
             m = None if r is None else r["median_pushes_to_first_solution"]
             row.append(
@@ -124,20 +150,22 @@ def markdown_table(doc: dict[str, Any]) -> str:
         row.append(
             " · ".join(
                 f"{by[a]['executed_passable']}/{len(by[a]['executed_utility'])}"
-                for a in algos
+                for a in labels
                 if a in by
             )
             if executed
             else "—"
         )
-        row.append(
-            _recall_cell(
-                (by.get("ebtts") or {}).get("root_recall"),
-                doc.get("min_recall_q", 0.0),
-                empty="—",
-                below=", below: none",
+        for a in ("ebtts-thesis", "ebtts") if thesis else ("ebtts",):
+            r = by.get(a) or {}
+            row.append(
+                _recall_cell(
+                    r.get("root_recall"),
+                    r.get("min_recall_q", doc.get("min_recall_q", 0.0)),
+                    empty="—",
+                    below=", below: none",
+                )
             )
-        )
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
 
@@ -177,9 +205,12 @@ def _split(value: str) -> list[str]:
     return [s.strip() for s in value.split(",") if s.strip()]
 
 
-def _check_options(args: argparse.Namespace) -> tuple[list[str], list[float], list[str]]:
-    """The scenario names, budgets and algorithms asked for; a ConfigError naming the
-    option for anything that would crash or make a meaningless run."""
+def _check_options(
+    args: argparse.Namespace,
+) -> tuple[list[str], list[float], list[str], list[str]]:
+    """The scenario names, budgets, algorithms and forms of EBTTS asked for; a
+    ConfigError naming the option for anything that would crash or make a meaningless
+    run."""
     from onboard.errors import ConfigError
 
     budgets: list[float] = []
@@ -213,11 +244,31 @@ def _check_options(args: argparse.Namespace) -> tuple[list[str], list[float], li
             subject="--memory-budget-s",
             hint="TTS's budget for solving each scenario to remember it",
         )
+    for flag, n in (
+        ("--iterations", args.iterations),
+        ("--memory-iterations", args.memory_iterations),
+    ):
+        if n is not None and n < 1:
+            raise ConfigError(
+                f"must be at least 1, got {n}",
+                subject=flag,
+                hint="an iteration budget on top of the time budget (default: none)",
+            )
     if not 0.0 <= args.min_recall_q <= 1.0:
         raise ConfigError(
             f"must be in [0, 1], got {args.min_recall_q:g}",
             subject="--min-recall-q",
             hint="0 recalls every memory, 1 only exact ones",
+        )
+    guidances = list(dict.fromkeys(_split(args.guidance)))
+    unknown = [g for g in guidances if g not in GUIDANCES]
+    if not guidances or unknown:
+        raise ConfigError(
+            f"unknown form of EBTTS {', '.join(map(repr, unknown))}"
+            if unknown
+            else "no form of EBTTS given",
+            subject="--guidance",
+            hint=f"comma-separated, from {', '.join(GUIDANCES)}",
         )
     algos = list(dict.fromkeys(_split(args.algos)))
     unknown = [a for a in algos if a not in ALGORITHMS]
@@ -245,18 +296,21 @@ def _check_options(args: argparse.Namespace) -> tuple[list[str], list[float], li
             subject="--names",
             hint=f"known in {sdir}: {', '.join(known)}",
         )
-    return names, budgets, algos
+    return names, budgets, algos, guidances
 
 
 def run(args: argparse.Namespace) -> int:
     if args.markdown_from:
         print(_read_markdown(Path(args.markdown_from)))
         return 0
-    names, budgets, algos = _check_options(args)
+    names, budgets, algos, guidances = _check_options(args)
+    if "ebtts" not in algos:
+        guidances = []
 
     from tqdm import tqdm
 
     from onboard.console import emit_json
+    from onboard.obstruction.ebtts import remember_plan
     from onboard.obstruction.plan import load_scene
     from onboard.obstruction.session import PlanningSession, PlanRequest
     from onboard.recall.model import load_model
@@ -268,26 +322,47 @@ def run(args: argparse.Namespace) -> int:
     sdir = Path(args.scenarios)
     scenes = {n: load_scene(n, sdir) for n in names}
     session = PlanningSession(load_model(args.models))
-    # Solve every scenario once with TTS to learn from (leave-one-out memories).
-    learnt: dict[str, Any] = {}  # scenario → its own memory (its solution's scenes)
-    if "ebtts" in algos:
-        for n in tqdm(names, desc="memories", file=sys.stderr):
-            own = session.empty_memory()
-            session.plan(
-                PlanRequest(
-                    scene=scenes[n],
-                    algo="tts",
-                    budget_s=args.memory_budget_s,
-                    seed=10_000,
-                    remember_into=own,
-                    remember_mode=args.memory,
-                    memory_id=n,
-                )
+    # The recall threshold of each form: ours as asked, the thesis' every memory.
+    threshold = {"guided": args.min_recall_q, "thesis": 0.0}
+    # Solve every scenario once with TTS to learn from (leave-one-out memories), and
+    # remember that one search in each form asked for.
+    learnt: dict[str, dict[str, Any]] = {g: {} for g in guidances}  # form → scenario → memory
+    for n in tqdm(names if guidances else [], desc="memories", file=sys.stderr):
+        own = session.empty_memory()
+        result = session.plan(
+            PlanRequest(
+                scene=scenes[n],
+                algo="tts",
+                budget_s=args.memory_budget_s,
+                iterations=args.memory_iterations,
+                seed=10_000,
+                remember_into=own if "guided" in guidances else None,
+                remember_mode=args.memory,
+                memory_id=n,
+                include_tree="thesis" in guidances,
             )
-            if len(own):
-                learnt[n] = own
+        )
+        if "guided" in guidances and len(own):
+            learnt["guided"][n] = own
+        if "thesis" in guidances:
+            roots = session.empty_memory()
+            assert result.tree is not None and session.rrvs is not None
+            remember_plan(
+                roots,
+                scenes[n],
+                result.tree,
+                result.actions,
+                session.rrvs,
+                reaches_goal=result.reaches_goal,
+                mode="root",
+                memory_id=n,
+            )
+            if len(roots):
+                learnt["thesis"][n] = roots
+    # What each row plans with: (algo, form of EBTTS or None).
+    variants = [(a, g) for a in algos for g in (guidances if a == "ebtts" else [None])]
     rows = []
-    total = len(names) * len(budgets) * len(algos) * args.seeds
+    total = len(names) * len(budgets) * len(variants) * args.seeds
     bar = tqdm(total=total, desc="plans", file=sys.stderr)
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
@@ -295,34 +370,40 @@ def run(args: argparse.Namespace) -> int:
             scene = scenes[n]
             scene_file = tmp / f"{n}.json"
             scene_file.write_text(json.dumps(scene.to_dict()))
-            memory = session.empty_memory()
-            recalled_from = []
-            for other, own in learnt.items():
-                if other == n:
-                    continue
-                for m in own.memories:
-                    if memory.add_solved(m.key, m.action_stats, memory_id=m.memory_id):
-                        recalled_from.append(m.memory_id)
-            root_recall = None
-            if "ebtts" in algos and len(memory):
-                session.describe(scene)  # outside every budget
-                root_recall = session.recall(scene, memory, min_recall_q=args.min_recall_q)
+            memories: dict[str, Any] = {}
+            recalled_from: dict[str, list[str]] = {}
+            root_recall: dict[str, Any] = {}
+            for g in guidances:
+                memory = memories[g] = session.empty_memory()
+                recalled_from[g] = []
+                for other, own in learnt[g].items():
+                    if other == n:
+                        continue
+                    for m in own.memories:
+                        if memory.add_solved(m.key, m.action_stats, memory_id=m.memory_id):
+                            recalled_from[g].append(m.memory_id)
+                if len(memory):
+                    session.describe(scene)  # outside every budget
+                    root_recall[g] = session.recall(scene, memory, min_recall_q=threshold[g])
             for budget in budgets:
-                for algo in algos:
-                    solved, pushes, executed = 0, [], []
+                for algo, g in variants:
+                    solved, pushes, executed, plan_s = 0, [], [], 0.0
                     for seed in range(args.seeds):
                         result = session.plan(
                             PlanRequest(
                                 scene=scene,
                                 algo=algo,
                                 budget_s=budget,
+                                iterations=args.iterations,
                                 seed=seed,
-                                memory=memory,
-                                min_recall_q=args.min_recall_q,
+                                memory=memories[g] if g is not None else None,
+                                guidance=g or "guided",
+                                min_recall_q=threshold[g or "guided"],
                                 stop_on_goal=True,
                             )
                         )
                         bar.update(1)
+                        plan_s += result.wall_s
                         if not result.reaches_goal:
                             continue
                         solved += 1
@@ -331,30 +412,34 @@ def run(args: argparse.Namespace) -> int:
                             u = _execute(scene_file, result.to_dict(), tmp)
                             if u is not None:
                                 executed.append(u)
-                    rows.append(
-                        {
-                            "scenario": n,
-                            "budget_s": budget,
-                            "algo": algo,
-                            "seeds": args.seeds,
-                            "solved": solved,
-                            "median_pushes_to_first_solution": _median(pushes),
-                            "pushes": pushes,
-                            "executed_utility": executed,
-                            "executed_passable": sum(u >= 1.0 for u in executed),
-                            "memories": recalled_from if algo == "ebtts" else [],
-                            "root_recall": (
-                                root_recall.to_dict()
-                                if algo == "ebtts" and root_recall is not None
-                                else None
-                            ),
-                        }
-                    )
+                    row = {
+                        "scenario": n,
+                        "budget_s": budget,
+                        "algo": algo,
+                        "seeds": args.seeds,
+                        "solved": solved,
+                        "median_pushes_to_first_solution": _median(pushes),
+                        "pushes": pushes,
+                        "executed_utility": executed,
+                        "executed_passable": sum(u >= 1.0 for u in executed),
+                        "plan_s": round(plan_s, 3),  # the seeds' searches and replays
+                        "memories": recalled_from[g] if g is not None else [],
+                        "root_recall": (
+                            root_recall[g].to_dict() if g is not None and g in root_recall else None
+                        ),
+                    }
+                    if g is not None:
+                        row["guidance"] = g
+                        row["min_recall_q"] = threshold[g]
+                    rows.append(row)
     bar.close()
     doc = {
         "benchmark": "obstruction",
+        "iterations": args.iterations,
+        "memory_iterations": args.memory_iterations,
         "memory": args.memory,
         "min_recall_q": args.min_recall_q,
+        "guidance": guidances,
         "executed": execute,
         "rows": rows,
         "summary": summarise(rows, min_recall_q=args.min_recall_q),
@@ -362,7 +447,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(doc)
     else:
-        print(format_header(recalls="ebtts" in algos))
+        print(format_header(recalls=bool(guidances)))
         for r in rows:
             print(format_row(r, executed=execute, min_recall_q=args.min_recall_q))
         print()
@@ -374,7 +459,7 @@ def run(args: argparse.Namespace) -> int:
 _COLUMNS = (
     ("scenario", 14, "<"),
     ("budget", 6, ">"),
-    ("algo", 6, ">"),
+    ("algo", 12, ">"),
     ("solved", 7, ">"),
     ("pushes→1st", 10, ">"),
     ("exec ≥1", 8, ">"),
@@ -389,15 +474,16 @@ def format_header(*, recalls: bool = True) -> str:
 
 
 def format_row(row: dict[str, Any], *, executed: bool, min_recall_q: float) -> str:
-    """One benchmark row as a text-mode line: solved seeds, median pushes to the first
-    solution, executed plans reaching utility ≥ 1 of those executed ("-" when the plans
-    were not executed) and, for EBTTS, the memory closest to the scene with its q
-    (flagged when below ``min_recall_q``: that memory is not recalled)."""
+    """One benchmark row as a text-mode line: its label (:func:`label`), solved seeds,
+    median pushes to the first solution, executed plans reaching utility ≥ 1 of those
+    executed ("-" when the plans were not executed) and, for EBTTS, the memory closest
+    to the scene with its q (flagged when below the row's recall threshold, else
+    ``min_recall_q``: that memory is not recalled)."""
     m = row["median_pushes_to_first_solution"]
     cells = [
         row["scenario"],
         f"{row['budget_s']:g}",
-        row["algo"],
+        label(row),
         f"{row['solved']}/{row['seeds']}",
         "-" if m is None else f"{m:.0f}",
         f"{row['executed_passable']}/{len(row['executed_utility'])}" if executed else "-",
@@ -406,11 +492,12 @@ def format_row(row: dict[str, Any], *, executed: bool, min_recall_q: float) -> s
         f"{c:{align}{width}s}" for c, (_, width, align) in zip(cells, _COLUMNS, strict=True)
     )
     if row["algo"] == "ebtts":
+        q = row.get("min_recall_q", min_recall_q)
         line += "  " + _recall_cell(
             row.get("root_recall"),
-            min_recall_q,
+            q,
             empty="- (no memory held)",
-            below=f", below {min_recall_q:g}: not recalled",
+            below=f", below {q:g}: not recalled",
         )
     return line.rstrip()
 
@@ -419,11 +506,15 @@ def _fmt(x: float | None, spec: str = ".2f") -> str:
     return "-" if x is None else format(x, spec)
 
 
+def _cases_of(k: int) -> str:
+    return f"{k} case" + ("" if k == 1 else "s")
+
+
 def format_summary(summary: dict[str, Any], *, executed: bool) -> list[str]:
     """The summary (:func:`summarise`) as readable lines, without the per-case list."""
     lines = []
-    for algo in ALGORITHMS:
-        s = summary.get(algo)
+    for name in LABELS:
+        s = summary.get(name)
         if s is None:
             continue
         m = s["median_pushes_to_first_solution"]
@@ -433,35 +524,53 @@ def format_summary(summary: dict[str, Any], *, executed: bool) -> list[str]:
             else "plans not executed"
         )
         lines.append(
-            f"{algo}: solved {s['solved']}, median pushes to first solution {_fmt(m, 'g')}, {ex}"
+            f"{name}: solved {s['solved']}, median pushes to first solution {_fmt(m, 'g')}, {ex}"
         )
-    if "tts" not in summary or "ebtts" not in summary:
-        return lines
-    cases = summary.get("ebtts_over_tts_cases", [])
-    n = {g: sum(c["group"] == g for c in cases) for g in ("relevant", "weak", "none")}
-    n5 = sum(c["group"] == "relevant" and c["tts_pushes"] >= 5 for c in cases)
-    rel, rec = summary["relevant_memory_q"], summary["min_recall_q"]
-
-    def cases_of(k: int) -> str:
-        return f"{k} case" + ("" if k == 1 else "s")
-
-    lines += [
-        "EBTTS/TTS ratio of the median pushes to the first solution (below 1: EBTTS needs",
-        "fewer pushes), median over the (scenario, budget) cases both solved:",
-        f"  all cases: {_fmt(summary['ebtts_over_tts_pushes_median_ratio'])} "
-        f"({cases_of(len(cases))})",
-        f"  with a relevant memory (q ≥ {rel:g}, a memory of this problem): "
-        f"{_fmt(summary['ebtts_over_tts_with_relevant_memory'])} ({cases_of(n['relevant'])})",
-        f"    of those, where TTS needs 5 pushes or more: "
-        f"{_fmt(summary['ebtts_over_tts_with_relevant_memory_where_tts_needs_5_or_more'])} "
-        f"({cases_of(n5)})",
-        f"  with a weak memory ({rec:g} ≤ q < {rel:g}, recalled but not of this problem): "
-        f"{_fmt(summary['ebtts_over_tts_with_weak_memory'])} ({cases_of(n['weak'])})",
-        f"  without memory (q < {rec:g}, nothing recalled: EBTTS plans as TTS): "
-        f"{_fmt(summary['ebtts_over_tts_without_memory'])} ({cases_of(n['none'])})",
-        f"solved by EBTTS only: {cases_of(summary['solved_by_ebtts_only'])}; "
-        f"by TTS only: {cases_of(summary['solved_by_tts_only'])} (not in the ratios)",
-    ]
+    if "tts" in summary and "ebtts" in summary:
+        cases = summary.get("ebtts_over_tts_cases", [])
+        n = {g: sum(c["group"] == g for c in cases) for g in ("relevant", "weak", "none")}
+        n5 = sum(c["group"] == "relevant" and c["tts_pushes"] >= 5 for c in cases)
+        rel, rec = summary["relevant_memory_q"], summary["min_recall_q"]
+        lines += [
+            "EBTTS/TTS ratio of the median pushes to the first solution (below 1: EBTTS needs",
+            "fewer pushes), median over the (scenario, budget) cases both solved:",
+            f"  all cases: {_fmt(summary['ebtts_over_tts_pushes_median_ratio'])} "
+            f"({_cases_of(len(cases))})",
+            f"  with a relevant memory (q ≥ {rel:g}, a memory of this problem): "
+            f"{_fmt(summary['ebtts_over_tts_with_relevant_memory'])} "
+            f"({_cases_of(n['relevant'])})",
+            f"    of those, where TTS needs 5 pushes or more: "
+            f"{_fmt(summary['ebtts_over_tts_with_relevant_memory_where_tts_needs_5_or_more'])} "
+            f"({_cases_of(n5)})",
+            f"  with a weak memory ({rec:g} ≤ q < {rel:g}, recalled but not of this problem): "
+            f"{_fmt(summary['ebtts_over_tts_with_weak_memory'])} ({_cases_of(n['weak'])})",
+            f"  without memory (q < {rec:g}, nothing recalled: EBTTS plans as TTS): "
+            f"{_fmt(summary['ebtts_over_tts_without_memory'])} ({_cases_of(n['none'])})",
+            f"solved by EBTTS only: {_cases_of(summary['solved_by_ebtts_only'])}; "
+            f"by TTS only: {_cases_of(summary['solved_by_tts_only'])} (not in the ratios)",
+        ]
+    for key, this, base in (
+        ("ebtts_thesis_over_tts", "thesis' EBTTS", "TTS"),
+        ("ebtts_over_ebtts_thesis", "EBTTS", "thesis' EBTTS"),
+    ):
+        c = summary.get(key)
+        if c is None:
+            continue
+        cases = c["cases"]
+        n = {g: sum(x["group"] == g for x in cases) for g in ("relevant", "weak", "none")}
+        n5 = sum(x["group"] == "relevant" and x["base_pushes"] >= 5 for x in cases)
+        lines += [
+            f"{this}/{base} ratio of the median pushes to the first solution, median over",
+            "the (scenario, budget) cases both solved:",
+            f"  all cases: {_fmt(c['pushes_median_ratio'])} ({_cases_of(len(cases))})",
+            f"  with a relevant memory: {_fmt(c['with_relevant_memory'])} "
+            f"({_cases_of(n['relevant'])}); where {base} needs 5 pushes or more: "
+            f"{_fmt(c['with_relevant_memory_where_base_needs_5_or_more'])} ({_cases_of(n5)})",
+            f"  with a weak memory: {_fmt(c['with_weak_memory'])} ({_cases_of(n['weak'])}); "
+            f"without memory: {_fmt(c['without_memory'])} ({_cases_of(n['none'])})",
+            f"solved by {this} only: {_cases_of(c['solved_by_this_only'])}; by {base} "
+            f"only: {_cases_of(c['solved_by_base_only'])} (not in the ratios)",
+        ]
     return lines
 
 
@@ -474,83 +583,113 @@ def _group(recall: dict[str, Any] | None, min_recall_q: float) -> str:
     return "relevant" if recall["q"] >= DEFAULT_RETENTION_Q else "weak"
 
 
+def _compare(
+    rows: list[dict[str, Any]], this: str, base: str, min_recall_q: float
+) -> dict[str, Any]:
+    """The rows labelled ``this`` against those labelled ``base`` per (scenario,
+    budget): where both solved, the ratio of their median pushes, grouped by the q of
+    the memory closest to the scene as ``this`` recalled it (its row's threshold, else
+    ``min_recall_q``); the cases only one of them solved counted apart."""
+    from onboard.obstruction.experience import DEFAULT_RETENTION_Q
+
+    by_base = {(r["scenario"], r["budget_s"]): r for r in rows if label(r) == base}
+    cases = []
+    this_only = base_only = 0
+    for r in rows:
+        b = by_base.get((r["scenario"], r["budget_s"]))
+        if label(r) != this or b is None:
+            continue
+        if not r["pushes"] or not b["pushes"]:
+            this_only += bool(r["pushes"])
+            base_only += bool(b["pushes"])
+            continue
+        base_pushes = statistics.median(b["pushes"])
+        if base_pushes == 0:  # already passable: nothing to compare
+            continue
+        cases.append(
+            {
+                "scenario": r["scenario"],
+                "budget_s": r["budget_s"],
+                "group": _group(r.get("root_recall"), r.get("min_recall_q", min_recall_q)),
+                "root_q": float((r.get("root_recall") or {}).get("q") or 0.0),
+                "base_pushes": base_pushes,
+                "ratio": statistics.median(r["pushes"]) / base_pushes,
+            }
+        )
+
+    def median_ratio(group: str | None = None, min_base_pushes: float = 0.0) -> float | None:
+        return _median(
+            [
+                c["ratio"]
+                for c in cases
+                if group in (None, c["group"]) and c["base_pushes"] >= min_base_pushes
+            ]
+        )
+
+    return {
+        "pushes_median_ratio": median_ratio(),
+        "relevant_memory_q": DEFAULT_RETENTION_Q,
+        "with_relevant_memory": median_ratio("relevant"),
+        # A fifth of the base's pushes is only possible where it needs at least 5.
+        "with_relevant_memory_where_base_needs_5_or_more": median_ratio("relevant", 5),
+        "with_weak_memory": median_ratio("weak"),
+        "without_memory": median_ratio("none"),
+        "solved_by_this_only": this_only,
+        "solved_by_base_only": base_only,
+        "cases": cases,
+    }
+
+
 def summarise(rows: list[dict[str, Any]], *, min_recall_q: float | None = None) -> dict[str, Any]:
-    """Per algorithm its solved seeds, median pushes to the first solution and executed
-    plans reaching utility ≥ 1; then EBTTS against TTS per (scenario, budget).
+    """Per label (:func:`label`: an algorithm, each form of EBTTS its own) its solved
+    seeds, median pushes to the first solution and executed plans reaching utility
+    ≥ 1; then EBTTS (ours) against TTS per (scenario, budget) under the flat keys
+    ``ebtts_over_tts_*``, and, with the thesis' form, ``ebtts_thesis_over_tts`` and
+    ``ebtts_over_ebtts_thesis`` (:func:`_compare`'s keys).
 
     Where both solved, the ratio of their median pushes, split by the q of the memory
     closest to the scene: ``relevant`` (q ≥ the retention threshold, 0.8: the scene
     would not even be remembered beside it, a memory of this very problem up to
-    look-alikes), ``weak`` (``min_recall_q`` ≤ q < 0.8: recalled, but not a memory of
-    this problem) and ``none`` (q < ``min_recall_q``, default
-    :data:`~onboard.obstruction.experience.DEFAULT_RECALL_Q`: nothing is recalled).
-    The cases only one of them solved are counted apart (``solved_by_ebtts_only``,
-    ``solved_by_tts_only``): the ratios leave them out.
+    look-alikes), ``weak`` (the recall threshold ≤ q < 0.8: recalled, but not a memory
+    of this problem) and ``none`` (q under the recall threshold — a row's own, else
+    ``min_recall_q``, default :data:`~onboard.obstruction.experience.DEFAULT_RECALL_Q`
+    — nothing is recalled). The cases only one of them solved are counted apart
+    (``solved_by_ebtts_only``, ``solved_by_tts_only``): the ratios leave them out.
     """
     from onboard.obstruction.experience import DEFAULT_RECALL_Q, DEFAULT_RETENTION_Q
 
     if min_recall_q is None:
         min_recall_q = DEFAULT_RECALL_Q
     out: dict[str, Any] = {}
-    for algo in sorted({r["algo"] for r in rows}):
-        rs = [r for r in rows if r["algo"] == algo]
+    for name in sorted({label(r) for r in rows}):
+        rs = [r for r in rows if label(r) == name]
         pushes = [p for r in rs for p in r["pushes"]]
         ex = [u for r in rs for u in r["executed_utility"]]
-        out[algo] = {
+        out[name] = {
             "solved": f"{sum(r['solved'] for r in rs)}/{sum(r['seeds'] for r in rs)}",
             "median_pushes_to_first_solution": _median(pushes),
             "executed_passable": f"{sum(u >= 1 for u in ex)}/{len(ex)}",
         }
-    tts = {(r["scenario"], r["budget_s"]): r for r in rows if r["algo"] == "tts"}
-    cases = []
-    ebtts_only = tts_only = 0
-    for r in rows:
-        t = tts.get((r["scenario"], r["budget_s"]))
-        if r["algo"] != "ebtts" or t is None:
-            continue
-        if not r["pushes"] or not t["pushes"]:
-            ebtts_only += bool(r["pushes"])
-            tts_only += bool(t["pushes"])
-            continue
-        tts_pushes = statistics.median(t["pushes"])
-        ebtts_pushes = statistics.median(r["pushes"])
-        if tts_pushes == 0:  # already passable: nothing to compare
-            continue
-        ratio = ebtts_pushes / tts_pushes
-        q = float((r.get("root_recall") or {}).get("q") or 0.0)
-        group = _group(r.get("root_recall"), min_recall_q)
-        cases.append(
-            {
-                "scenario": r["scenario"],
-                "budget_s": r["budget_s"],
-                "group": group,
-                "root_q": q,
-                "tts_pushes": tts_pushes,
-                "ratio": ratio,
-            }
-        )
-
-    def median_ratio(group: str | None = None, min_tts_pushes: float = 0.0) -> float | None:
-        return _median(
-            [
-                c["ratio"]
-                for c in cases
-                if group in (None, c["group"]) and c["tts_pushes"] >= min_tts_pushes
-            ]
-        )
-
-    out["ebtts_over_tts_pushes_median_ratio"] = median_ratio()
+    ours = _compare(rows, "ebtts", "tts", min_recall_q)
+    out["ebtts_over_tts_pushes_median_ratio"] = ours["pushes_median_ratio"]
     out["relevant_memory_q"] = DEFAULT_RETENTION_Q
     out["min_recall_q"] = min_recall_q
-    out["ebtts_over_tts_with_relevant_memory"] = median_ratio("relevant")
-    # A fifth of TTS's pushes is only possible where TTS needs at least 5.
+    out["ebtts_over_tts_with_relevant_memory"] = ours["with_relevant_memory"]
     key = "ebtts_over_tts_with_relevant_memory_where_tts_needs_5_or_more"
-    out[key] = median_ratio("relevant", 5)
-    out["ebtts_over_tts_with_weak_memory"] = median_ratio("weak")
-    out["ebtts_over_tts_without_memory"] = median_ratio("none")
-    out["solved_by_ebtts_only"] = ebtts_only
-    out["solved_by_tts_only"] = tts_only
-    out["ebtts_over_tts_cases"] = cases
+    out[key] = ours["with_relevant_memory_where_base_needs_5_or_more"]
+    out["ebtts_over_tts_with_weak_memory"] = ours["with_weak_memory"]
+    out["ebtts_over_tts_without_memory"] = ours["without_memory"]
+    out["solved_by_ebtts_only"] = ours["solved_by_this_only"]
+    out["solved_by_tts_only"] = ours["solved_by_base_only"]
+    out["ebtts_over_tts_cases"] = [
+        {**{k: v for k, v in c.items() if k != "base_pushes"}, "tts_pushes": c["base_pushes"]}
+        for c in ours["cases"]
+    ]
+    if "ebtts-thesis" in out:
+        if "tts" in out:
+            out["ebtts_thesis_over_tts"] = _compare(rows, "ebtts-thesis", "tts", min_recall_q)
+        if "ebtts" in out:
+            out["ebtts_over_ebtts_thesis"] = _compare(rows, "ebtts", "ebtts-thesis", min_recall_q)
     return out
 
 
@@ -562,7 +701,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         subparsers,
         "obstruction",
         __doc__,
-        help="UCT, TTS and EBTTS on the scenario suite, executed in the emulated world (json)",
+        help="UCT, TTS and both forms of EBTTS on the scenario suite, executed in the "
+        "emulated world (json)",
         epilog="example: onboard bench obstruction --names two-boxes,lookalike --budgets 2 "
         "--seeds 2 --json",
     )
@@ -595,6 +735,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="seeds per scenario, budget and algorithm (default %(default)s)",
     )
     p.add_argument(
+        "--iterations",
+        type=int,
+        default=None,
+        metavar="N",
+        help="also stop each plan after N iterations (default: the time budget alone); "
+        "with time budgets long enough that N ends every search, every count is "
+        "reproducible",
+    )
+    p.add_argument(
+        "--memory-iterations",
+        type=int,
+        default=None,
+        metavar="N",
+        help="also stop each memory's TTS solve after N iterations (default: "
+        "--memory-budget-s alone)",
+    )
+    p.add_argument(
         "--memory-budget-s",
         type=float,
         default=10.0,
@@ -602,19 +759,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="TTS budget for solving each scenario once to remember it, s (default %(default)g)",
     )
     p.add_argument(
+        "--guidance",
+        default=",".join(GUIDANCES),
+        help="comma-separated forms of EBTTS to run side by side: thesis (EBUCT's R·q·e "
+        "only, every memory weighed by q, root memories) and guided (ours) (default "
+        "%(default)s)",
+    )
+    p.add_argument(
         "--memory",
         default="path",
         choices=["path", "root"],
-        help="remember every scene along each solution (path, default) or only "
-        "the solved scene with its root statistics (root, as the thesis)",
+        help="what the guided form remembers: every scene along each solution (path, "
+        "default) or only the solved scene with its root statistics (root, as the "
+        "thesis' form always does)",
     )
     p.add_argument(
         "--min-recall-q",
         type=float,
         default=DEFAULT_RECALL_Q,
         metavar="Q",
-        help=f"recall a memory only from this q on (default {DEFAULT_RECALL_Q}; 0: "
-        "weigh every memory by q, as the thesis)",
+        help=f"the guided form recalls a memory only from this q on (default "
+        f"{DEFAULT_RECALL_Q}; 0: every memory weighed by q, as the thesis' form)",
     )
     p.add_argument(
         "--models",

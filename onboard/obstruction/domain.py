@@ -7,15 +7,31 @@ Implements :class:`onboard.planning.domain.Domain` over the imagination
   configured grid, in a fixed order;
 * **apply**: one imagined push; its **cost** is the resource the plan spends — metres
   driven, to the approach pose (the reachability path) plus while pushing. A push whose
-  approach pose the robot cannot reach, or that moves nothing, returns the same state,
-  which the planner marks invalid (TTS: actions that do not change the state are
-  invalid);
+  approach pose the robot cannot reach returns the same state, and so does one robot's
+  push that moves no object by the key's resolution (the robot's walk there changes
+  nothing the plan needs): the planner marks both invalid (TTS: actions that do not
+  change the state are invalid);
 * **utility**: the widest-path score width_min / width_robot (§3.1), goal when ≥ 1;
-* **transposition key**: the object poses quantised to :attr:`key_resolution_m` and
-  :attr:`key_yaw_rad` — two routes that leave every object within a few millimetres
-  and degrees of each other reach "the same world state". The robot's own position is
-  not in the key: it only changes what the next approach costs, which TTS's resource
-  comparison already weighs.
+* **transposition key** (:meth:`ObstructionDomain.key`): the object poses quantised to
+  :attr:`key_resolution_m` (5 mm) and :attr:`key_yaw_rad` (5°), then every robot's
+  position quantised to :attr:`key_robot_m` (1 cm) — two routes that leave every object
+  within a few millimetres and degrees of each other, and the robot within a
+  centimetre, reach "the same world state". TTS keeps the route with more resources
+  left and moves the other's subtree under it, with its costs as they were measured
+  (thesis §3.1: N "can do everything E could with fewer resources"). That holds only if
+  what a state's future costs depends on is in its key: a push's cost is the drive from
+  where the robot *is* to the approach pose, so the robot's position is in the key;
+  what a push does is not (the robot is placed at the approach pose, so the successor
+  depends on the objects alone). The robot's heading is not in the key: the drive is a
+  path length for a round robot and no cost depends on it. What the key's resolution
+  leaves: two states of one key differ by up to 5 mm / 5° per object and 1 cm in the
+  robot's position (about 1.4 cm more or less to drive on the first push of a moved
+  subtree). Before the robot's position was in the key, one state could stand for
+  robot positions anywhere in the arena, and a transplanted subtree kept first-push
+  costs measured from another place; on the suite, TTS's pushes to a first solution
+  changed by 1–2 in 5 of 27 seeded runs, all solved either way (docs/planning.md).
+  The utility and the scene recall depend on the objects alone for one robot, so they
+  are cached on the objects' part of the key (:meth:`ObstructionDomain.objects_key`).
 
 **Teams** (an imagination of n ≥ 2 robots, :mod:`onboard.obstruction.imagination`):
 
@@ -29,9 +45,9 @@ Implements :class:`onboard.planning.domain.Domain` over the imagination
   exactly the pushes of one robot; each immovable object adds 4 directions × (n − 1)
   sizes × 1 offset (8 with three robots, against its 12 one-robot pushes).
 * **cost**: every robot's driving, summed (:class:`PushOutcome`).
-* **key**: the object poses as above, then every robot's position quantised to
-  :attr:`key_robot_m` (1 cm): with a team the utility depends on where the robots are
-  (each must have a way through), so states that differ there differ.
+* **key**: as above, every robot's position; with a team the utility also depends on
+  where the robots are (each must have a way through), and a push that moves no object
+  but a robot is a move (it may open a robot's way).
 
 Budgets are metres (``budget_m``, default 3 m: about 25 s of driving at full speed; a
 team's budget is shared by all its robots).
@@ -120,6 +136,19 @@ class ObstructionDomain:
         return self.budget_m
 
     def key(self, state: ImaginedState) -> Hashable:
+        """The transposition key (module docstring): one entry per object, then the
+        tuple of every robot's quantised position."""
+        rr = self.key_robot_m
+        robots = tuple((round(p.x_m / rr), round(p.y_m / rr)) for p in state.robots)
+        return (*self._objects_key(state), robots)
+
+    @staticmethod
+    def objects_key(key: Hashable) -> Hashable:
+        """The objects' part of a :meth:`key` (what the utility of one robot and the
+        scene recall depend on); any other key as it is."""
+        return key[:-1] if isinstance(key, tuple) else key
+
+    def _objects_key(self, state: ImaginedState) -> tuple[tuple[int, ...], ...]:
         r, ry = self.key_resolution_m, self.key_yaw_rad
         parts = []
         for (x, y, z), (qx, qy, qz, qw) in zip(
@@ -136,11 +165,7 @@ class ObstructionDomain:
                     round(tilt * 20),
                 )
             )
-        if not state.other_robots:
-            return tuple(parts)
-        rr = self.key_robot_m
-        robots = tuple((round(p.x_m / rr), round(p.y_m / rr)) for p in state.robots)
-        return (*parts, robots)
+        return tuple(parts)
 
     def actions(self, state: ImaginedState) -> Sequence[PushAction]:
         return self._actions
@@ -152,10 +177,14 @@ class ObstructionDomain:
         out = self.imagination.push(state, action)
         if not out.reached:
             return Transition(state, 0.0)
-        return Transition(out.state, out.drive_m + out.push_m)
+        cost = out.drive_m + out.push_m
+        if not state.other_robots and self._objects_key(out.state) == self._objects_key(state):
+            return Transition(state, cost)  # moved nothing: a no-op (module docstring)
+        return Transition(out.state, cost)
 
     def utility(self, state: ImaginedState) -> float:
-        k = self.key(state)
+        # One robot's utility does not depend on where it is; a team's does.
+        k = self._objects_key(state) if not state.other_robots else self.key(state)
         u = self._utility.get(k)
         if u is None:
             u = float(self.imagination.utility(state).score)

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from onboard.obstruction.actions import PushAction
+from onboard.obstruction.domain import ObstructionDomain
 from onboard.obstruction.experience import (
     DEFAULT_RECALL_Q,
     ExperienceMemory,
@@ -121,6 +122,9 @@ def provider(
         LoopClosureMatcher(metric=memory.metric),
         lambda state: scene_objects(scene, rrvs, state),
         min_quality=min_quality,
+        # A scene key holds the objects only: states that differ in where the robots
+        # are share one recall.
+        cache_key=ObstructionDomain.objects_key,
     )
 
 

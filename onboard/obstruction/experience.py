@@ -41,8 +41,9 @@ the agent's memory" — the thesis leaves how open.
 
   the stored mean reward shrunk towards 0 for rarely tried moves (a move tried once
   counts half), so that a lucky single rollout does not bias the search as much as a
-  well-explored good move. Answers are cached per state key (LRU) and dropped when the
-  memory changes.
+  well-explored good move. Answers are cached per state key (LRU; ``cache_key`` maps the
+  planner's key to the part the recall depends on: for obstructions the objects', not
+  the robots') and dropped when the memory changes.
 
   A memory is recalled only when its q reaches ``min_quality``,
   :data:`DEFAULT_RECALL_Q` = 0.6 (beyond the thesis, which weighs every memory by q; the
@@ -732,10 +733,12 @@ class ObstructionExperience:
         *,
         cache_size: int = 65536,
         min_quality: float = DEFAULT_RECALL_Q,
+        cache_key: Callable[[Hashable], Hashable] | None = None,
     ) -> None:
         if not 0.0 <= min_quality <= 1.0:
             raise ValueError(f"min_quality must be in [0, 1], got {min_quality!r}")
         self.min_quality = min_quality
+        self.cache_key = cache_key  # the planner's key → what the answer depends on
         self.memory = memory
         self.method = method
         self.scene_of_state = scene_of_state
@@ -749,6 +752,8 @@ class ObstructionExperience:
         if self._version != self.memory.version:
             self._cache.clear()
             self._version = self.memory.version
+        if self.cache_key is not None:
+            key = self.cache_key(key)
         if key in self._cache:
             self._cache.move_to_end(key)
             self.hits += 1

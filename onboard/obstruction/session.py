@@ -10,7 +10,23 @@ What ``onboard plan``, ``onboard bench obstruction`` and the daemon all do, in o
    (:class:`~onboard.obstruction.ebtts.SceneRRVs`; the session keeps the probes, so a
    long-running caller probes an object once) — outside the search's budget;
 3. recall the memory closest to the scene (thesis §3.1: q(s, m)) and build the
-   planner's experience provider;
+   planner's experience provider. EBTTS comes in two forms
+   (:data:`onboard.planning.GUIDANCES`, ``PlanRequest.guidance``):
+
+   * ``guided`` (the default, ours): recall-guided expansion
+     (``SearchConfig.guided_expansion``: at a recalled node the remembered move may be
+     followed before the node's other moves are tried, and a node is valued at what
+     its memory promises), a memory recalled only from q = ``min_recall_q``
+     (default :data:`~onboard.obstruction.experience.DEFAULT_RECALL_Q`, 0.6), and
+     every scene along a solved plan remembered (``remember_mode`` ``path``);
+   * ``thesis`` (thesis §3.1): EBUCT's term R · q · e in selection only, so a memory
+     orders a node's expansions but never skips one; every memory weighed by its q
+     (``min_recall_q`` 0 unless given); only the solved scene remembered, with its root
+     statistics (``remember_mode`` ``root``). Recall it from a memory of root
+     memories (``onboard plan --guidance thesis --remember FILE`` makes one).
+
+   Both recall per search node (the thesis per scene: docs/planning.md) and score a
+   remembered move e(i, m) alike; with an empty memory both search exactly as TTS.
 4. search (UCT, TTS or EBTTS, :mod:`onboard.planning`) within the budgets, on the
    session's clock;
 5. imagine the plan from the start to predict where it leaves the objects;
@@ -62,6 +78,7 @@ from onboard.obstruction.plan import PLAN_FORMAT_VERSION
 from onboard.obstruction.world import ObstructionScene
 from onboard.planning import (
     ALGORITHMS,
+    GUIDANCES,
     Budget,
     SearchConfig,
     SearchStats,
@@ -82,9 +99,14 @@ __all__ = [
 
 # The planner's options for obstructions: rollouts score the node itself (a push is
 # expensive to imagine), and recall-guided expansion, which acts only at recalled
-# nodes, so only in EBTTS.
+# nodes, so only in EBTTS (a request's ``guidance`` sets it: the module docstring).
 OBSTRUCTION_SEARCH = SearchConfig(horizon=0, guided_expansion=True)
 _MAX_PROVIDERS = 16
+
+# What each form of EBTTS (GUIDANCES, the module docstring) recalls from (its recall
+# threshold) and remembers, by default.
+_GUIDANCE_RECALL_Q = {"guided": DEFAULT_RECALL_Q, "thesis": 0.0}
+_GUIDANCE_REMEMBER = {"guided": "path", "thesis": "root"}
 
 
 class PlanRequestError(ConfigError):
@@ -103,6 +125,9 @@ class PlanRequest:
     (whichever ends first; at least one); ``budget_m`` the metres a plan may drive.
     ``memory`` is recalled from (EBTTS only); ``remember_into`` learns the solution
     (it may be the same memory), its memories named ``{memory_id}#{k}``.
+    ``guidance`` is the form of EBTTS (:data:`GUIDANCES`, the module docstring); it
+    decides ``search_config.guided_expansion`` and, where they are None, the recall
+    threshold (``min_recall_q``) and what is remembered (``remember_mode``).
     """
 
     scene: ObstructionScene
@@ -113,9 +138,10 @@ class PlanRequest:
     budget_m: float = 3.0
     stop_on_goal: bool = False
     memory: ExperienceMemory | None = None
-    min_recall_q: float = DEFAULT_RECALL_Q
+    guidance: str = "guided"
+    min_recall_q: float | None = None  # None: the guidance's (guided 0.6, thesis 0)
     remember_into: ExperienceMemory | None = None
-    remember_mode: str = "path"
+    remember_mode: str | None = None  # None: the guidance's (guided path, thesis root)
     memory_id: str | None = None
     include_tree: bool = False  # the search tree's JSON export in the result
     search_config: SearchConfig = OBSTRUCTION_SEARCH
@@ -151,13 +177,23 @@ class PlanRequest:
                 "budget_m",
                 f"the resource budget must be a positive number of metres, got {self.budget_m}",
             )
-        if not 0.0 <= self.min_recall_q <= 1.0:
+        if self.guidance not in GUIDANCES:
+            raise PlanRequestError(
+                "guidance",
+                f"unknown form of EBTTS {self.guidance!r}",
+                hint="thesis (EBUCT's R·q·e only, as the thesis) or guided (ours, the "
+                "default: recall-guided expansion)",
+            )
+        q = self.min_recall_q
+        if q is not None and not (
+            isinstance(q, int | float) and not isinstance(q, bool) and 0.0 <= q <= 1.0
+        ):
             raise PlanRequestError(
                 "min_recall_q",
-                f"must be in [0, 1], got {self.min_recall_q}",
+                f"must be in [0, 1], got {q}",
                 hint="0 recalls every memory, 1 only exact ones",
             )
-        if self.remember_mode not in REMEMBER_MODES:
+        if self.remember_mode is not None and self.remember_mode not in REMEMBER_MODES:
             raise PlanRequestError(
                 "remember_mode",
                 f"unknown mode {self.remember_mode!r}",
@@ -176,6 +212,22 @@ class PlanRequest:
             )
 
     @property
+    def recall_q(self) -> float:
+        """The recall threshold: ``min_recall_q``, else the guidance's (the module
+        docstring)."""
+        if self.min_recall_q is not None:
+            return float(self.min_recall_q)
+        return _GUIDANCE_RECALL_Q.get(self.guidance, DEFAULT_RECALL_Q)
+
+    @property
+    def remembers(self) -> str:
+        """What a solved plan offers ``remember_into``: ``remember_mode``, else the
+        guidance's (``path`` guided, ``root`` thesis)."""
+        if self.remember_mode is not None:
+            return self.remember_mode
+        return _GUIDANCE_REMEMBER.get(self.guidance, "path")
+
+    @property
     def needs_rrvs(self) -> bool:
         """Whether the scene's objects must be described (probed) for this request."""
         recalls = self.memory is not None and uses_experience(self.algo)
@@ -188,7 +240,7 @@ class MemoryRecall:
 
     memory_id: str | None  # None when the memory is empty
     q: float  # q(s, m), rounded to 4 decimals
-    recalled: bool  # q reaches the request's min_recall_q
+    recalled: bool  # q reaches the request's recall threshold (PlanRequest.recall_q)
 
     def to_dict(self) -> dict[str, Any]:
         return {"memory_id": self.memory_id, "q": self.q, "recalled": self.recalled}
@@ -263,6 +315,7 @@ class PlanResult:
             for a, who in zip(doc["actions"], self.action_robots, strict=True):
                 a["robot_indices"] = list(who)
         if self.recall is not None:
+            doc["guidance"] = rq.guidance
             doc["root_recall"] = self.recall.to_dict()
             doc["recalls"] = {"run": self.recalls_run, "cached": self.recalls_cached}
         if self.remembered is not None:
@@ -335,10 +388,14 @@ class PlanningSession:
         experience = recall = None
         if rq.memory is not None and uses_experience(rq.algo):
             rrvs = self._rrvs("memory")
-            experience = self._provider(rq.memory, scene, rrvs, rq.min_recall_q)
-            recall = self.recall(scene, rq.memory, min_recall_q=rq.min_recall_q)
+            experience = self._provider(rq.memory, scene, rrvs, rq.recall_q)
+            recall = self.recall(scene, rq.memory, min_recall_q=rq.recall_q)
         config = algorithm_config(
-            rq.algo, rq.search_config, seed=rq.seed, stop_on_goal=rq.stop_on_goal
+            rq.algo,
+            rq.search_config,
+            seed=rq.seed,
+            stop_on_goal=rq.stop_on_goal,
+            guided_expansion=rq.guidance == "guided",
         )
         before = (experience.recalls, experience.hits) if experience is not None else (0, 0)
         watch = Stopwatch(self.clock)
@@ -377,7 +434,7 @@ class PlanningSession:
                     actions,
                     self._rrvs("remember_into"),
                     reaches_goal=bool(out.plan.reaches_goal),
-                    mode=rq.remember_mode,
+                    mode=rq.remembers,
                     memory_id=rq.memory_id,
                     robots=rq.robots,
                 )

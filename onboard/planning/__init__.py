@@ -14,7 +14,7 @@ One module per concept:
 - ``puzzle``: the 8-puzzle domain, its instance generator and its experience memory.
 """
 
-from onboard.planning.algorithms import ALGORITHMS, algorithm_config, uses_experience
+from onboard.planning.algorithms import ALGORITHMS, GUIDANCES, algorithm_config, uses_experience
 from onboard.planning.bfs import breadth_first_search
 from onboard.planning.domain import Domain, Transition, normalised_reward
 from onboard.planning.experience import ExperienceProvider, Recall
@@ -23,6 +23,7 @@ from onboard.planning.search import Budget, Search, SearchConfig, TransplantReco
 
 __all__ = [
     "ALGORITHMS",
+    "GUIDANCES",
     "Budget",
     "Domain",
     "ExperienceProvider",

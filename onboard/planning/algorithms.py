@@ -5,6 +5,11 @@
   to the route with more resources left;
 * ``ebtts`` — TTS with EBUCT's experience term R · q(s, m) · e(i, m) (§3.1): the only
   one that is given an experience provider.
+
+EBTTS in two forms (:data:`GUIDANCES`): ``thesis``, EBUCT's term in selection alone (a
+memory orders a node's expansions), and ``guided``, ours, with recall-guided expansion
+(``SearchConfig.guided_expansion``); a domain adds what else each form means for its
+memories (for obstructions: :mod:`onboard.obstruction.session`).
 """
 
 from __future__ import annotations
@@ -14,9 +19,10 @@ from typing import Any
 
 from onboard.planning.search import SearchConfig
 
-__all__ = ["ALGORITHMS", "algorithm_config", "check_algorithm", "uses_experience"]
+__all__ = ["ALGORITHMS", "GUIDANCES", "algorithm_config", "check_algorithm", "uses_experience"]
 
 ALGORITHMS: tuple[str, ...] = ("uct", "tts", "ebtts")
+GUIDANCES: tuple[str, ...] = ("thesis", "guided")  # the forms of EBTTS (module docstring)
 
 
 def check_algorithm(algorithm: str) -> str:

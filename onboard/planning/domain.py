@@ -12,7 +12,12 @@ Contract (the planner relies on every point):
   state for planning (thesis §3.1 "a map from encountered world states to search
   nodes"). It must be hashable and deterministic across processes. The planner never
   iterates over containers ordered by these hashes, so string keys are fine even under
-  hash randomisation.
+  hash randomisation. Equal keys must mean equal futures (the same actions, at the same
+  costs, to successors of equal keys), up to the key's resolution: TTS moves a node's
+  subtree, with the costs cached on its edges, to another node of the same key, and
+  keeps the one with more resources left because it "can do everything" the other
+  could. Whatever a cost depends on belongs in the key (the obstruction domain: where
+  the robot is, since a push's cost is the drive from there).
 - ``actions(state)`` lists the legal actions in a deterministic order, independent of
   resources. ``action_name(action)`` is a short stable text for plans, JSON exports and
   experience (``e(i, m)`` is looked up by it).

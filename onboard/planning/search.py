@@ -44,6 +44,8 @@ simulations and subtrees, and E is zeroed. Nothing is double counted or lost:
 ``root.n`` always equals the number of iterations, and ``graph.check_invariants``
 verifies the sums at every node. The estimates E gathered were made with fewer resources
 than N has; since N can do everything E could, they are kept as a pessimistic start.
+"N can do everything E could" needs a key that holds whatever the future costs depend on
+(the ``Domain.key`` contract): the moved subtree keeps the costs measured from E.
 
 Beyond the thesis
 -----------------
@@ -65,7 +67,8 @@ Beyond the thesis
   most solutions and keeps rollouts cheap (docs/planning.md has horizons 3 and 10).
 - Rollout score ``best`` (highest reward along the rollout) is an option; selection
   normalises values by default (``selection.py``).
-- *Recall-guided expansion* (``SearchConfig.guided_expansion``, EBTTS only): plain UCT
+- *Recall-guided expansion* (``SearchConfig.guided_expansion``, EBTTS only; off in the
+  thesis' form, ``algorithms.GUIDANCES``): plain UCT
   tries every untried action of a node before revisiting any child (an unvisited child
   has UCT = ∞), so a memory can only reorder a node's expansions, never skip them: with
   b actions, the second push of a two-push plan comes after at least b first pushes.
