@@ -13,8 +13,23 @@ answers: *from this state, what does this push do?*
   direction in the arena frame, a lateral offset as a fraction of the face width, and a
   duration. The robot is placed at the approach pose — :data:`APPROACH_GAP_M`
   from the object's footprint on the side opposite the push, facing along it — and
-  drives at full speed for the duration; then the world settles (until every object is
-  slower than 1 mm/s, at most :data:`SETTLE_MAX_S`).
+  drives at full speed for the duration, or until the push has *stalled*; then the world
+  settles (until every object is slower than 1 mm/s, at most :data:`SETTLE_MAX_S`).
+* **Stalled pushes** (``stop_stalled``, on by default): a robot pressing an object that
+  does not give (against a wall, another object, or too heavy) would drive on for the
+  rest of the duration without anything moving. Every :data:`REST_CHECK_STEPS` steps of
+  the drive every object and every pushing robot is checked; when all of them are
+  slower than :data:`STALL_SPEED_M_S` and turn slower than :data:`STALL_SPIN_RAD_S` at
+  :data:`STALL_CHECKS` checks in a row, the drive ends there. The rule reads only the
+  simulated velocities at fixed steps, so a push is as deterministic as before. Measured
+  on the 573 pushes a TTS search of the suite imagines (60 iterations per scenario, each
+  push from the same state with and without the rule): a push takes 15 % fewer physics
+  steps; the objects end within 0.03 mm of where the full drive leaves them at the 90th
+  percentile, 0.14 mm at the 99th, 0.84 mm at worst (the robot: 0.05, 0.12, 1.4 mm) —
+  less than a push's own dependence on what was imagined before it (below: up to
+  22 mm) and than the executed approach's error (7–11 mm). Looser thresholds stop
+  objects that creep (1 mm/s, 0.02 rad/s, one check: up to 16 mm off, an object that
+  crept for a second and then broke free).
 * **Reachability**: before a push the robot must be able to drive from where it is to
   the approach pose without touching anything (:meth:`UtilityEvaluator.reachable`);
   otherwise the push is a no-op (the planner marks no-ops invalid). The path length is
@@ -40,7 +55,9 @@ answers: *from this state, what does this push do?*
 * **Branching** by pose resets: every :meth:`Imagination.push` first resets all bodies
   to the state's poses with zero velocity, so results depend only on (state, action) —
   deterministic, whatever was imagined before. Measured pushes per second:
-  ``onboard bench obstruction``. One exception, with one robot: PyBullet keeps the
+  ``onboard bench imagination --pushes`` (each push against the same push imagined
+  without the speed-ups and against the bare physics steps of that push). One
+  exception, with one robot: PyBullet keeps the
   contacts of bodies between steps, and an object reset to exactly where it already
   rests (the push right after the one that left it there) keeps its contacts with the
   ground, whose impulses warm the first step; the same push imagined later, after the
@@ -49,6 +66,12 @@ answers: *from this state, what does this push do?*
   22 mm). A team's pushes first drop every contact (every body lifted clear, one
   collision pass), so they are exact; one robot's are left as they were, so that its
   plans stay what they were.
+* **Kept geometry** (``keep_maps``, on by default): the footprints of the last
+  :data:`STATES_KEPT` states are kept, and the utility evaluator keeps its clearance
+  maps, utilities and reachability trees (:mod:`onboard.obstruction.utility`: Speed),
+  so the pushes a search tries from one state rasterise it, measure its clearance and
+  search its paths once. Every answer is the one computed afresh
+  (``tests/test_imagination_speed.py``).
 * **Memory**: a world costs about 38 MB resident while it is open, 30 MB of it a buffer
   PyBullet zero-fills for every client, whatever the scene. Closing it frees that to the
   C allocator, which may keep it: glibc gives the free pages inside its heap back only
@@ -63,12 +86,13 @@ from __future__ import annotations
 
 import functools
 import math
+from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from onboard.epuck import EPUCK1, EPuckSpec, drive
+from onboard.epuck import EPUCK1, EPuckBody, EPuckSpec, drive
 from onboard.errors import ConfigError
 from onboard.geometry import Pose2D, quat_from_yaw
 from onboard.obstruction.actions import PushAction
@@ -79,8 +103,13 @@ from onboard.physics import PhysicsConfig, PhysicsWorld
 __all__ = [
     "APPROACH_GAP_M",
     "MOVES_ALONE_M",
+    "REST_CHECK_STEPS",
     "SETTLE_MAX_S",
     "SLOT_GAP_M",
+    "STALL_CHECKS",
+    "STALL_SPEED_M_S",
+    "STALL_SPIN_RAD_S",
+    "STATES_KEPT",
     "Assignment",
     "Imagination",
     "ImaginedState",
@@ -97,6 +126,16 @@ SLOT_GAP_M = 0.005
 MOVES_ALONE_M = 0.02
 """An object one robot moves less than this in every probe push gets joint pushes
 (:meth:`Imagination.moves_alone`; 2 cm in a 2 s push: ``python -m sim_hw.cooperative``)."""
+REST_CHECK_STEPS = 10
+"""Physics steps between two checks of the bodies' velocities (settling, stalls): 50 ms."""
+STALL_SPEED_M_S = 2e-4
+"""A push has stalled when every object and pusher is slower than this (0.2 mm/s) …"""
+STALL_SPIN_RAD_S = 0.005
+"""… and turns slower than this (0.25 mm/s at the rim of a 5 cm object) …"""
+STALL_CHECKS = 2
+"""… at this many checks in a row (:data:`REST_CHECK_STEPS` apart)."""
+STATES_KEPT = 8
+"""States whose footprints an imagination keeps (``keep_maps``)."""
 _REST_SPEED_M_S = 0.001
 _PARK_XY_M = (50.0, 50.0)
 _PARK_SPACING_M = 1.0  # parked robots of a team stand this far apart, in a row along +x
@@ -183,6 +222,8 @@ class Imagination:
         robot: EPuckSpec = EPUCK1,
         physics: PhysicsConfig | None = None,
         robots: int = 1,
+        stop_stalled: bool = True,
+        keep_maps: bool = True,
     ) -> None:
         if isinstance(robots, bool) or not isinstance(robots, int):
             raise ConfigError(f"{robots!r} is not a number of robots", subject="robots")
@@ -197,7 +238,12 @@ class Imagination:
         self.robot_spec = robot
         self.physics = physics or PhysicsConfig()
         self.robots = robots  # the team: the scene's first ``robots`` start poses
-        self.evaluator = UtilityEvaluator(scene.arena, robot.width_m, scene.arena.resolution_m)
+        self.stop_stalled = bool(stop_stalled)  # end a drive that has stalled (module docstring)
+        self.keep_maps = bool(keep_maps)  # keep footprints and the evaluator's maps
+        self.evaluator = UtilityEvaluator(
+            scene.arena, robot.width_m, scene.arena.resolution_m, keep=self.keep_maps
+        )
+        self._prints: OrderedDict[tuple[object, object], list[np.ndarray]] = OrderedDict()
         self._world: PhysicsWorld | None = None
         self.pushes = 0
         self.probe_pushes = 0  # pushes of moves_alone, not counted in ``pushes``
@@ -246,14 +292,31 @@ class Imagination:
         )  # type: ignore[arg-type]
 
     def footprints(self, state: ImaginedState) -> list[np.ndarray]:
-        return [o.footprint() for o in state.placed(self.scene)]
+        """Every object's footprint in ``state`` (new arrays: the caller's to change)."""
+        return [p.copy() for p in self._footprints(state)]
+
+    def _footprints(self, state: ImaginedState) -> list[np.ndarray]:
+        """:meth:`footprints`, kept for the last :data:`STATES_KEPT` states (read-only)."""
+        key = (state.positions_m, state.orientations_xyzw)
+        kept = self._prints.get(key)
+        if kept is not None:
+            self._prints.move_to_end(key)
+            return kept
+        prints = [o.footprint() for o in state.placed(self.scene)]
+        for p in prints:
+            p.setflags(write=False)
+        if self.keep_maps:
+            self._prints[key] = prints
+            while len(self._prints) > STATES_KEPT:
+                self._prints.popitem(last=False)
+        return prints
 
     def utility(self, state: ImaginedState, *, with_path: bool = False) -> WidestPath:
         """The widest-path utility; with a team, from every robot's location too."""
         if not state.other_robots:
-            return self.evaluator.widest_path(self.footprints(state), with_path=with_path)
+            return self.evaluator.widest_path(self._footprints(state), with_path=with_path)
         return self.evaluator.widest_path(
-            self.footprints(state),
+            self._footprints(state),
             with_path=with_path,
             also_from_xy=[(r.x_m, r.y_m) for r in state.robots],
         )
@@ -268,7 +331,7 @@ class Imagination:
         """Where the robot starts a push: behind the footprint, facing the push.
         ``footprints`` (of ``state``) saves recomputing them when the caller has them."""
         if footprints is None:
-            footprints = self.footprints(state)
+            footprints = self._footprints(state)
         poly = footprints[action.object_index]
         nx, ny = action.direction_vector
         tx, ty = -ny, nx  # the push's left
@@ -286,7 +349,7 @@ class Imagination:
         """The push's approach pose and whether (and how far, by which path) the robot
         can drive there from where it is without touching anything. (Robot 0 and a
         one-robot push; :meth:`assign` answers for a team and for joint pushes.)"""
-        polys = self.footprints(state)
+        polys = self._footprints(state)
         target = self.approach_pose(state, action, polys)
         reach = self.evaluator.reachable(
             polys,
@@ -308,7 +371,7 @@ class Imagination:
         :func:`slot_pitch_m` apart centred on it. None when the face is narrower than
         the row (:func:`row_fits`)."""
         if footprints is None:
-            footprints = self.footprints(state)
+            footprints = self._footprints(state)
         centre = self.approach_pose(state, action, footprints)
         k = action.n_robots
         if k == 1:
@@ -352,7 +415,7 @@ class Imagination:
             raise ValueError(f"robots {candidates} are not distinct robots of the state")
         if k > len(candidates):
             return _UNREACHABLE
-        polys = self.footprints(state)
+        polys = self._footprints(state)
         targets = self.slots(state, action, polys)
         if targets is None:
             return _UNREACHABLE
@@ -411,7 +474,7 @@ class Imagination:
         whose approach pose is inside something tells nothing. Counted in
         :attr:`probe_pushes`, not :attr:`pushes`."""
         self.open()
-        polys = self.footprints(state)
+        polys = self._footprints(state)
         before = np.asarray(state.positions_m[object_index][:2])
         for d in directions:
             target = self.approach_pose(state, PushAction(object_index, d, 0.0, duration_s), polys)
@@ -430,13 +493,54 @@ class Imagination:
         self, state: ImaginedState, placed: Mapping[int, Pose2D], duration_s: float
     ) -> tuple[ImaginedState, int]:
         """Reset the world to ``state``, place robot j at ``placed[j]`` (the others
-        parked), drive those at full speed for ``duration_s``, let the world settle; the
-        new state (a parked robot keeps its pose of ``state``) and the steps taken."""
+        parked), drive those at full speed for ``duration_s`` (or until the push has
+        stalled), let the world settle; the new state (a parked robot keeps its pose of
+        ``state``) and the steps taken."""
         import pybullet as p
 
         world = self._world
         assert world is not None
         c = world.client_id
+        pushers = self._place(state, placed)
+        vmax = self.robot_spec.max_wheel_rad_s
+        for rb in pushers:
+            drive(rb, vmax, vmax)
+        n = world.steps_for(duration_s)
+        if self.stop_stalled:
+            n = self._drive_until_stalled(n, [*self._objects, *(rb.body_id for rb in pushers)])
+        else:
+            world.step(n)
+        for rb in pushers:
+            drive(rb, 0.0, 0.0)
+        settle = 0
+        max_settle = world.steps_for(SETTLE_MAX_S)
+        while settle < max_settle:
+            world.step(REST_CHECK_STEPS)
+            settle += REST_CHECK_STEPS
+            if all(
+                np.linalg.norm(p.getBaseVelocity(b, physicsClientId=c)[0]) < _REST_SPEED_M_S
+                for b in self._objects
+            ):
+                break
+        if len(self._bodies) == 1:
+            return read_state(c, self._objects, self._robot.body_id), n + settle
+        moved = read_state(
+            c, self._objects, self._robot.body_id, [rb.body_id for rb in self._bodies[1:]]
+        )
+        robots = tuple(
+            moved.robots[j] if j in placed else state.robots[j] for j in range(len(self._bodies))
+        )
+        return ImaginedState(moved.positions_m, moved.orientations_xyzw, robots[0], robots[1:]), (
+            n + settle
+        )
+
+    def _place(self, state: ImaginedState, placed: Mapping[int, Pose2D]) -> list[EPuckBody]:
+        """Reset the world to ``state``, every body at rest, robot j at ``placed[j]`` and
+        the others parked; the pushing robots' bodies."""
+        import pybullet as p
+
+        assert self._world is not None
+        c = self._world.client_id
         if len(self._bodies) > 1:
             self._forget_contacts()
         for body, pos, orn in zip(
@@ -444,7 +548,7 @@ class Imagination:
         ):
             p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=c)
             p.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0), physicsClientId=c)
-        pushers = []
+        pushers: list[EPuckBody] = []
         for j, rb in enumerate(self._bodies):
             target = placed.get(j)
             z = self.robot_spec.wheel_radius_m
@@ -465,34 +569,32 @@ class Imagination:
             p.resetBaseVelocity(rb.body_id, (0, 0, 0), (0, 0, 0), physicsClientId=c)
             for jt in (rb.left_wheel_joint, rb.right_wheel_joint):
                 p.resetJointState(rb.body_id, jt, 0.0, 0.0, physicsClientId=c)
-        vmax = self.robot_spec.max_wheel_rad_s
-        for rb in pushers:
-            drive(rb, vmax, vmax)
-        n = world.steps_for(duration_s)
-        world.step(n)
-        for rb in pushers:
-            drive(rb, 0.0, 0.0)
-        settle = 0
-        max_settle = world.steps_for(SETTLE_MAX_S)
-        while settle < max_settle:
-            world.step(10)
-            settle += 10
-            if all(
-                np.linalg.norm(p.getBaseVelocity(b, physicsClientId=c)[0]) < _REST_SPEED_M_S
-                for b in self._objects
-            ):
-                break
-        if len(self._bodies) == 1:
-            return read_state(c, self._objects, self._robot.body_id), n + settle
-        moved = read_state(
-            c, self._objects, self._robot.body_id, [rb.body_id for rb in self._bodies[1:]]
-        )
-        robots = tuple(
-            moved.robots[j] if j in placed else state.robots[j] for j in range(len(self._bodies))
-        )
-        return ImaginedState(moved.positions_m, moved.orientations_xyzw, robots[0], robots[1:]), (
-            n + settle
-        )
+        return pushers
+
+    def _drive_until_stalled(self, n: int, movers: Sequence[int]) -> int:
+        """Step up to ``n`` steps, ending early once the push has stalled (the module
+        docstring: every body of ``movers`` at rest at :data:`STALL_CHECKS` checks in a
+        row); the steps taken."""
+        import pybullet as p
+
+        assert self._world is not None
+        world, c = self._world, self._world.client_id
+        v2, w2 = STALL_SPEED_M_S**2, STALL_SPIN_RAD_S**2
+        done = quiet = 0
+        while done < n:
+            k = min(REST_CHECK_STEPS, n - done)
+            world.step(k)
+            done += k
+            for b in movers:
+                (vx, vy, vz), (wx, wy, wz) = p.getBaseVelocity(b, physicsClientId=c)
+                if vx * vx + vy * vy + vz * vz >= v2 or wx * wx + wy * wy + wz * wz >= w2:
+                    quiet = 0
+                    break
+            else:
+                quiet += 1
+                if quiet >= STALL_CHECKS:
+                    break
+        return done
 
     def _forget_contacts(self) -> None:
         """Drop every contact PyBullet keeps between steps (the module docstring: a body

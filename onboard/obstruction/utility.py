@@ -41,18 +41,35 @@ Where this goes beyond the thesis, which leaves path planning open:
   an approach pose can be reached without pushing something else, and its drive-distance
   resource).
 
-Speed: the planner evaluates the utility after every imagined push. A
-:class:`UtilityEvaluator` rasterises the walls once; per call it rasterises the object
-footprints (scanline), runs one distance transform and a binary search for the
-bottleneck over connected-component labellings (``scipy.ndimage.label``). The path, when
-asked for, is a Dijkstra search (``scipy.sparse.csgraph``) inside the cells at least as
-wide as the bottleneck.
+Speed: the planner evaluates the utility after every imagined push and the reachability
+of every push's approach pose. A :class:`UtilityEvaluator` rasterises the walls once; per
+set of obstacles it rasterises the object footprints (scanline) and runs one distance
+transform; the utility is a binary search for the bottleneck over connected-component
+labellings (``scipy.ndimage.label``); a reachability is a labelling of the cells a robot
+fits in and a Dijkstra search (``scipy.sparse.csgraph``) from the robot's cell. The path,
+when asked for, is a Dijkstra search inside the cells at least as wide as the bottleneck.
+
+What one state's map gives is kept, so asking again costs nothing and gives the same
+answer (every method stays a function of its arguments): the evaluator keeps the
+clearance maps of the last :data:`MAPS_KEPT` sets of obstacles, found again by the exact
+obstacle coordinates or, failing that, by the exact rasterised grid (a push that moved
+an object by less than a cell leaves the grid as it was, and the utility is then not
+computed again); each map keeps its utilities and the labelling of the cells a robot
+fits in; the evaluator keeps the Dijkstra trees of the last :data:`TREES_KEPT` (map,
+start cell) pairs, from which a path to any other cell is read off (the planner asks
+for every approach pose of one state from the same robot position). Measured on the
+2241 pushes a TTS search of the suite asks for (60 iterations per scenario), 94 % ask
+about one of the eight states asked about last. What is kept takes about 1.3 MB at most
+(rubble). ``keep=False`` keeps nothing from one call to the next: the baseline of
+``onboard bench imagination --pushes``.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import threading
+from collections import OrderedDict
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -66,6 +83,8 @@ from onboard.errors import ConfigError
 from onboard.obstruction.arena import Arena, Point, Rect
 
 __all__ = [
+    "MAPS_KEPT",
+    "TREES_KEPT",
     "ClearanceMap",
     "Reachability",
     "UtilityEvaluator",
@@ -75,6 +94,11 @@ __all__ = [
 ]
 
 _SQRT2 = math.sqrt(2.0)
+
+MAPS_KEPT = 8
+"""Clearance maps an evaluator keeps (the last sets of obstacles asked about)."""
+TREES_KEPT = 4
+"""Dijkstra trees (one per clearance map and start cell) an evaluator keeps."""
 
 
 # --------------------------------------------------------------------------- results
@@ -115,8 +139,11 @@ class ClearanceMap:
     """
 
     arena: Arena
-    free: np.ndarray = field(repr=False)  # (H, W) bool
+    free: np.ndarray = field(repr=False)  # (H, W) bool, read-only
     d2: np.ndarray = field(repr=False)  # (H, W) int: squared distance (cells²) to blocked
+    # What has been computed from this map (utilities, the admissible cells and their
+    # labelling), so that a map asked about again answers at once; never part of equality.
+    _memo: dict[Hashable, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def width_at(self, xy: Sequence[float]) -> float:
         """Clearance width (m) of the cell containing ``xy``; 0 when blocked."""
@@ -130,8 +157,9 @@ class ClearanceMap:
 class UtilityEvaluator:
     """Widest-path utility and reachability on one arena, walls rasterised once.
 
-    The constructor takes configuration only and is cheap; every method is pure (no
-    state changes between calls), so results do not depend on call order.
+    The constructor takes configuration only and is cheap; every method is a function of
+    its arguments: what the evaluator keeps (the module docstring: Speed) only saves
+    recomputing an answer, so results do not depend on call order.
     """
 
     def __init__(
@@ -139,6 +167,8 @@ class UtilityEvaluator:
         arena: Arena,
         robot_width_m: float = EPUCK1.width_m,
         resolution_m: float | None = None,
+        *,
+        keep: bool = True,
     ) -> None:
         if resolution_m is not None and resolution_m != arena.resolution_m:
             arena = replace(arena, resolution_m=resolution_m)
@@ -165,6 +195,15 @@ class UtilityEvaluator:
         self._static = blocked
         self._start = _rect_mask(arena.start, shape, x0, y0, r)
         self._goal = _rect_mask(arena.goal, shape, x0, y0, r)
+        # Admissible cells for reachability: clearance width >= robot width, i.e.
+        # (2√k − 1)·r >= w.
+        self._k_min = max(1, math.ceil(((self.robot_width_m / r + 1.0) / 2.0) ** 2 - 1e-9))
+        # ``keep=False`` keeps nothing from one call to the next (module docstring: Speed).
+        self._maps_kept, self._trees_kept = (MAPS_KEPT, TREES_KEPT) if keep else (0, 0)
+        self._lock = threading.Lock()  # guards the kept maps and trees below
+        self._maps: OrderedDict[bytes, ClearanceMap] = OrderedDict()  # by obstacle coordinates
+        self._grids: OrderedDict[bytes, ClearanceMap] = OrderedDict()  # by rasterised grid
+        self._trees: OrderedDict[tuple[Any, ...], _Tree] = OrderedDict()
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -178,9 +217,7 @@ class UtilityEvaluator:
                 raise ConfigError("the clearance map is of another arena", subject="utility")
             return obstacles
         a = self.arena
-        blocked = self._static.copy()
-        x0, y0 = a.bounds[0], a.bounds[2]
-        simple = []
+        polys = []
         for k, poly in enumerate(obstacles):
             pts = np.asarray(poly, dtype=float)
             if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 1 or not np.isfinite(pts).all():
@@ -189,16 +226,50 @@ class UtilityEvaluator:
                     subject="utility",
                     hint="pass polygons as (K, 2) arrays, e.g. from footprint()",
                 )
+            polys.append(pts)
+        # The exact coordinates, each polygon preceded by its length: equal keys, equal maps.
+        key = b"".join(len(p).to_bytes(4, "little") + p.tobytes() for p in polys)
+        kept = self._kept(self._maps, key)
+        if kept is not None:
+            return kept
+        blocked = self._static.copy()
+        x0, y0 = a.bounds[0], a.bounds[2]
+        simple = []
+        for pts in polys:
             if len(pts) >= 3 and _is_convex(pts):
                 simple.append(pts)
             else:
                 _fill_polygon(blocked, pts, x0, y0, a.resolution_m)
         if simple:
             _fill_convex(blocked, simple, x0, y0, a.resolution_m)
-        free = ~blocked
-        dist = ndimage.distance_transform_edt(free)
-        d2 = np.rint(dist * dist).astype(np.int32)
-        return ClearanceMap(arena=a, free=free, d2=d2)
+        grid = np.packbits(blocked).tobytes()  # the map is a function of the grid alone
+        cmap = self._kept(self._grids, grid)
+        if cmap is None:
+            free = ~blocked
+            dist = ndimage.distance_transform_edt(free)
+            d2 = np.rint(dist * dist).astype(np.int32)
+            free.setflags(write=False)
+            d2.setflags(write=False)
+            cmap = ClearanceMap(arena=a, free=free, d2=d2)
+            self._keep(self._grids, grid, cmap, self._maps_kept)
+        self._keep(self._maps, key, cmap, self._maps_kept)
+        return cmap
+
+    def _kept(self, kept: OrderedDict[Any, Any], key: Hashable) -> Any:
+        """The entry of ``kept`` under ``key`` (now the most recently used), or None."""
+        with self._lock:
+            value = kept.get(key)
+            if value is not None:
+                kept.move_to_end(key)
+            return value
+
+    def _keep(self, kept: OrderedDict[Any, Any], key: Hashable, value: Any, n: int) -> None:
+        """Keep ``value`` under ``key``, dropping the least recently used beyond ``n``."""
+        with self._lock:
+            kept[key] = value
+            kept.move_to_end(key)
+            while len(kept) > n:
+                kept.popitem(last=False)
 
     def widest_path(
         self,
@@ -210,6 +281,26 @@ class UtilityEvaluator:
     ) -> WidestPath:
         """The utility of the state with these obstacles (see :func:`widest_path`)."""
         cmap = self.clearance(obstacles)
+        key = (  # a map may be shared by evaluators of robots of other widths
+            "widest",
+            self.robot_width_m,
+            with_path,
+            None if start_xy is None else tuple(float(v) for v in start_xy),
+            tuple(tuple(float(v) for v in xy) for xy in also_from_xy),
+        )
+        found = cmap._memo.get(key)
+        if found is None:
+            found = self._widest_path(cmap, with_path, start_xy, also_from_xy)
+            cmap._memo[key] = found
+        return found
+
+    def _widest_path(
+        self,
+        cmap: ClearanceMap,
+        with_path: bool,
+        start_xy: Sequence[float] | None,
+        also_from_xy: Sequence[Sequence[float]],
+    ) -> WidestPath:
         free, d2 = cmap.free, cmap.d2
         r = self.arena.resolution_m
         if start_xy is None:
@@ -265,7 +356,8 @@ class UtilityEvaluator:
         # where it must: its narrowest cell is then the bottleneck, not a grazed wall.
         width_cells = 2.0 * np.sqrt(d2) - 1.0
         penalty = 1.0 + (self.robot_width_m / (r * np.maximum(width_cells, 1.0))) ** 2
-        cells = _grid_path(region & start, region & goal, region, free, penalty)
+        graph = _GridGraph(region, free, penalty)
+        cells = graph.cells(graph.tree(region & start), region & goal)
         widths = width_cells[cells[:, 0], cells[:, 1]]
         narrow = np.flatnonzero(widths <= widths.min() + 1e-9)
         runs = np.split(narrow, np.flatnonzero(np.diff(narrow) > 1) + 1)
@@ -286,27 +378,28 @@ class UtilityEvaluator:
     ) -> Reachability:
         """Can the robot drive from ``from_xy`` to ``to_xy`` (see :func:`reachable`)."""
         cmap = self.clearance(obstacles)
-        a, free, d2 = self.arena, cmap.free, cmap.d2
+        a = self.arena
         r = a.resolution_m
         snap = 2.0 * r if snap_m is None else float(snap_m)
-        # Admissible cells: clearance width >= robot width, i.e. (2√k − 1)·r >= w.
-        k_min = max(1, math.ceil(((self.robot_width_m / r + 1.0) / 2.0) ** 2 - 1e-9))
-        ok = d2 >= k_min
+        admissible = cmap._memo.get(("admissible", self._k_min))
+        if admissible is None:
+            ok = cmap.d2 >= self._k_min
+            labels, _ = ndimage.label(ok, structure=_structure(self._k_min))
+            admissible = cmap._memo[("admissible", self._k_min)] = (ok, labels)
+        ok, labels = admissible
         src = _snap(a, ok, from_xy, snap)
         dst = _snap(a, ok, to_xy, snap)
         unreachable = Reachability(False, math.inf, None)
         if src is None or dst is None:
             return unreachable
-        labels, _ = ndimage.label(ok, structure=_structure(k_min))
         lab = labels[src]
         if lab != labels[dst]:
             return unreachable
-        region = labels == lab
-        s_mask = np.zeros_like(region)
-        s_mask[src] = True
+        tree = self._tree(cmap, labels, src)
+        region = tree.graph.region
         g_mask = np.zeros_like(region)
         g_mask[dst] = True
-        cells = _grid_path(s_mask, g_mask, region, free, None)
+        cells = tree.graph.cells(tree.dist_pred, g_mask)
         pts = np.array(
             [
                 tuple(map(float, from_xy)),
@@ -318,6 +411,26 @@ class UtilityEvaluator:
         length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
         path = tuple((float(x), float(y)) for x, y in pts) if with_path else None
         return Reachability(True, length, path)
+
+    def _tree(self, cmap: ClearanceMap, labels: np.ndarray, src: tuple[int, int]) -> _Tree:
+        """The shortest-path tree from cell ``src`` through the admissible cells of its
+        component, kept for the next :data:`TREES_KEPT` asks (module docstring: Speed)."""
+        key = (cmap, int(src[0]), int(src[1]))
+        tree = self._kept(self._trees, key)
+        if tree is None:
+            graph = None
+            with self._lock:  # another start cell of the same component: its graph
+                for (m, _, _), t in self._trees.items():
+                    if m is cmap and t.graph.region[src]:
+                        graph = t.graph
+                        break
+            if graph is None:
+                graph = _GridGraph(labels == labels[src], cmap.free, None)
+            s_mask = np.zeros_like(graph.region)
+            s_mask[src] = True
+            tree = _Tree(graph, graph.tree(s_mask))
+            self._keep(self._trees, key, tree, self._trees_kept)
+        return tree
 
 
 def widest_path(
@@ -590,56 +703,69 @@ def _snap(
 _OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1))
 
 
-def _grid_path(
-    start: np.ndarray,
-    goal: np.ndarray,
-    region: np.ndarray,
-    free: np.ndarray,
-    penalty: np.ndarray | None,
-) -> np.ndarray:
-    """Cells (N, 2: row, column) of the cheapest 8-connected path inside ``region``
-    from any ``start`` cell to any ``goal`` cell. A step costs its length (cells) times
-    the mean ``penalty`` of its two cells (1 without penalty). A diagonal step needs one
-    of the two cells beside it free (no squeezing between blocked corners). The caller
-    guarantees that start and goal are connected in ``region``."""
-    h, w = region.shape
-    index = np.full(region.shape, -1, dtype=np.int64)
-    n = int(region.sum())
-    index[region] = np.arange(n)
-    src, dst, cost = [], [], []
-    for dj, di in _OFFSETS:
-        a = (slice(0, h - dj), slice(max(0, -di), w - max(0, di)))
-        b = (slice(dj, h), slice(max(0, di), w - max(0, -di)))
-        both = region[a] & region[b]
-        if dj and di:
-            side1 = free[slice(0, h - 1), b[1]]  # (row j, column i + di)
-            side2 = free[slice(1, h), a[1]]  # (row j + 1, column i)
-            both &= side1 | side2
-        ia, ib = index[a][both], index[b][both]
-        step = _SQRT2 if (dj and di) else 1.0
-        if penalty is None:
-            c = np.full(len(ia), step)
-        else:
-            c = step * 0.5 * (penalty[a][both] + penalty[b][both])
-        src.append(ia)
-        dst.append(ib)
-        cost.append(c)
-    graph = coo_matrix(
-        (np.concatenate(cost), (np.concatenate(src), np.concatenate(dst))), shape=(n, n)
-    ).tocsr()
-    sources = index[start & region]
-    dist, pred, _ = dijkstra(
-        graph, directed=False, indices=sources, return_predecessors=True, min_only=True
-    )
-    targets = index[goal & region]
-    node = int(targets[np.argmin(dist[targets])])
-    chain = [node]
-    while pred[node] >= 0:
-        node = int(pred[node])
-        chain.append(node)
-    rows, cols = np.nonzero(region)  # the same (row-major) order as index
-    chain_arr = np.asarray(chain[::-1])
-    return np.stack([rows[chain_arr], cols[chain_arr]], axis=1)
+class _GridGraph:
+    """The 8-connected graph of the cells of ``region``: a step costs its length (cells)
+    times the mean ``penalty`` of its two cells (1 without penalty); a diagonal step needs
+    one of the two cells beside it free (no squeezing between blocked corners)."""
+
+    def __init__(self, region: np.ndarray, free: np.ndarray, penalty: np.ndarray | None) -> None:
+        h, w = region.shape
+        index = np.full(region.shape, -1, dtype=np.int64)
+        n = int(region.sum())
+        index[region] = np.arange(n)
+        src, dst, cost = [], [], []
+        for dj, di in _OFFSETS:
+            a = (slice(0, h - dj), slice(max(0, -di), w - max(0, di)))
+            b = (slice(dj, h), slice(max(0, di), w - max(0, -di)))
+            both = region[a] & region[b]
+            if dj and di:
+                side1 = free[slice(0, h - 1), b[1]]  # (row j, column i + di)
+                side2 = free[slice(1, h), a[1]]  # (row j + 1, column i)
+                both &= side1 | side2
+            ia, ib = index[a][both], index[b][both]
+            step = _SQRT2 if (dj and di) else 1.0
+            if penalty is None:
+                c = np.full(len(ia), step)
+            else:
+                c = step * 0.5 * (penalty[a][both] + penalty[b][both])
+            src.append(ia)
+            dst.append(ib)
+            cost.append(c)
+        self.region = region
+        self.index = index
+        self.flat = np.flatnonzero(region)  # node -> flat cell index (row-major, as index)
+        self.matrix = coo_matrix(
+            (np.concatenate(cost), (np.concatenate(src), np.concatenate(dst))), shape=(n, n)
+        ).tocsr()
+
+    def tree(self, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distances and predecessors of the cheapest paths from any ``start`` cell."""
+        sources = self.index[start & self.region]
+        dist, pred, _ = dijkstra(
+            self.matrix, directed=False, indices=sources, return_predecessors=True, min_only=True
+        )
+        return dist, pred
+
+    def cells(self, dist_pred: tuple[np.ndarray, np.ndarray], goal: np.ndarray) -> np.ndarray:
+        """Cells (N, 2: row, column) of the cheapest path of the tree to any ``goal`` cell.
+        The caller guarantees that the goal is connected to the tree's start."""
+        dist, pred = dist_pred
+        targets = self.index[goal & self.region]
+        node = int(targets[np.argmin(dist[targets])])
+        chain = [node]
+        while pred[node] >= 0:
+            node = int(pred[node])
+            chain.append(node)
+        rows, cols = np.divmod(self.flat[np.asarray(chain[::-1])], self.region.shape[1])
+        return np.stack([rows, cols], axis=1)
+
+
+@dataclass(frozen=True, eq=False)
+class _Tree:
+    """A shortest-path tree of a :class:`_GridGraph` from one start cell."""
+
+    graph: _GridGraph
+    dist_pred: tuple[np.ndarray, np.ndarray]
 
 
 def _pull_string(arena: Arena, region: np.ndarray, pts: np.ndarray) -> np.ndarray:
