@@ -61,6 +61,10 @@ DEFAULT_CHUNK_SIZE = 1024 * 1024
 
 _NEW, _STARTED, _FINISHED = "not started", "started", "finished"
 
+# Compact JSON, as json.dumps(..., separators=(",", ":")) writes it, without building an
+# encoder for every message (JSONEncoder.encode is thread-safe).
+_JSON = json.JSONEncoder(separators=(",", ":"))
+
 
 def schema_bytes(schema: dict[str, Any] | bytes | None) -> bytes:
     """The bytes a JSON Schema is stored as: compact JSON, keys in the given order."""
@@ -359,7 +363,7 @@ class McapRecorder:
         if encoding == "msgpack":
             return msgpack.packb(payload, use_bin_type=True)
         if encoding == "json":
-            return json.dumps(payload, separators=(",", ":")).encode()
+            return _JSON.encode(payload).encode()
         raise RecordingError(
             f"write() encodes msgpack and json, not {encoding!r}",
             subject=topic,
