@@ -13,10 +13,15 @@ leaky-integrator recall (§2.4.1), and specifies neither. This module fills them
 Concepts
 --------
 * :class:`SceneObject` — what the obstruction domain gives us: an id, an RRV and the
-  planar position of the centre of mass in the arena frame (+x is across the frontier).
+  planar position of the centre of mass in the arena frame (+x is across the frontier),
+  and, when known, its geometry in the arena: ``extent_m`` and ``room_m`` (below).
 * :class:`SceneKey` — eq. 3.1 stored as arrays: the objects' RRVs and positions, and
-  the ordered pairs (a, b) with their offsets p(a) − p(b). A one-object scene has no
-  pairs but is still a key (its object alone is matched).
+  the ordered pairs (a, b) with their offsets p(a) − p(b); with geometry, the objects'
+  extents and room too. A one-object scene has no pairs but is still a key (its object
+  alone is matched).
+* :func:`describe_objects` — the objects of a key with geometry, from placed objects,
+  their RRVs (:func:`rrv_as_probed`: probed in the poses of :func:`probe_poses`) and
+  the arena (:func:`object_geometry`, :func:`aligned_extent`).
 * :func:`match_scenes` — q(s, m) ∈ [0, 1] and the correspondence memory object j →
   query object i that attains it.
 * :class:`LoopClosureMatcher` and :class:`SaccadeRecall` — the two recall methods over
@@ -48,12 +53,75 @@ objects and one extra (0.8 for n = 2, 0.92 for n = 6), while an unrelated scene 
 offsets enter), and deliberately *not* to rotation: push directions are in the arena
 frame, so a rotated obstruction is a different problem.
 
+With geometry (both keys have it; beyond the thesis, next section), c(j) is also
+multiplied by h(π(j), j) and a is taken at the scale of probed RRVs.
+
 q maximises W over translations and correspondences approximately, deterministically:
 each memory object's two most similar query objects propose a translation ("anchor"
 hypotheses, deduplicated to σ/2), the optimal assignment for that translation is solved
 (Hungarian, on c), t is re-estimated as the c-weighted mean offset of the assigned
 pairs, the assignment re-solved, and the best W kept. For a scene against itself this
 is exact (q = 1).
+
+Keys that survive real maps (beyond the thesis)
+-----------------------------------------------
+Three of one-box's planks across the corridor, and the same scene with each plank moved
+by at most 1 cm, turned by at most 3° and 1 mm larger or smaller, scored q = 0.56 (one
+draw) with keys of RRVs probed as the objects lie, and the RRVs made the drop: the twin's positions
+with the scene's RRVs score 0.99, the twin's RRVs with the scene's positions 0.56. An
+object standing square to the arena, probed as it lies, is pushed at the centre of a
+face it is square to, and there the response is chaotic: turning the orientation by
+1e-9 moves a cube's RRV by up to 8ρ and a plank's by 0.18ρ, and a turn of 3° moves a
+plank's by 1.1ρ, more than the distance from the plank to another object (the 18 cm
+box: 0.5ρ). And eq. 3.1 sees objects only relative to each other: one-box's plank and
+box-offset's, 2 cm nearer a wall, matched at q = 1.00, though their best pushes are at
+opposite ends. So:
+
+* **Probe poses** (:func:`probe_poses`). An object is probed turned about the vertical
+  to its nearest *aligned yaw* — where the least-area rectangle round its footprint
+  (at its tilt) is square to the arena; a sphere's body yaw; rounded to 1e-6 rad and
+  cached per object and tilt — and from there by ±6° (:data:`PROBE_TURN_RAD`), the two
+  RRVs averaged: turned a little, an object turns one way under a centred push, each
+  time, and the mirrored pair cancels the sign. Turned by less than half-way to the
+  next aligned yaw, moved, or scaled as a whole, an object is probed in the same poses,
+  bit for bit. Within :data:`PROBE_BLEND_RAD` (10°) of half-way it is probed at both
+  neighbouring aligned yaws and the RRVs blended by nearness (1/2 each at half-way), so
+  the RRV is continuous in yaw. It costs two probes per object (four near half-way),
+  about 1 s instead of 0.5 s, each cached. On the suite's objects and five copies of
+  each scaled within ±5 %, the twin's RRV lies 0.04–0.13ρ from the plank's (as it lay:
+  0.18–0.47ρ), 0.03–0.19ρ from the 18 cm box's (0.17–1.08ρ), 0.5–1.8ρ from the cube's
+  (3.0–4.9ρ); the domino stays 0.06ρ from the plank it stands in for.
+* **Geometry** (:func:`object_geometry`, :func:`aligned_extent`). ``extent_m``: the half
+  extents of the footprint turned to its aligned yaw (its size, and which way it lies
+  across the corridor, whatever small turn it has). ``room_m``: the free distance from
+  the footprint to the walls (and bounds) on its −y and +y sides — what the corridor
+  leaves beside it; exact against convex walls, 0 where it reaches into one — and from
+  the start region to it and from it to the goal region (where it stands on the way
+  across the frontier).
+* **q with geometry**: c(j) is multiplied by
+
+      h(i, j) = exp(−‖e_i − e_j‖² / 2σ_e² − ‖min(r_i, R) − min(r_j, R)‖² / 2σ_r²)
+
+  (e extents, r room; σ_e = 2 cm, σ_r = 2.5 cm, R = 10 cm: room beyond an e-puck's
+  width and a margin decides nothing), and objects are compared at the scale of probed
+  RRVs, a = 1 / (1 + (d / κ·max(ρ, min(‖r_i‖, ‖r_j‖)))²), κ = 2. Probed RRVs still
+  move under ±5 % of size (light spheres jump between rolling regimes by 3–12ρ), and
+  their spread grows with their distance from the PCA mean: on a generated family's
+  347 perturbed objects, the 90th percentile of the twin distance is 0.4–3.2ρ from one
+  band of ‖r‖ to another, and 0.6–0.85 of max(ρ, ‖r‖) in every band but one (0.23).
+  The scale of the nearer of the two keeps a ball apart from a box (a ≈ 0.1), and
+  geometry tells apart what the wider kernel no longer does (at the catalogue's one
+  density, a heavy box is a large one). One-box against box-offset: h = exp(−(2² +
+  2²)/(2·2.5²)) = 0.53, below the recall threshold (σ_r = 3 cm would give 0.64). The
+  constants were chosen with ``onboard bench scenes --family DIR`` on a generated family
+  of 100 scenes: a perturbed twin scores q ≥ 0.8 against its scene in 35 % of them with
+  the model's kernel, 84 % with κ = 3 and ρ alone, 96 % as above, while 99.85 % of the
+  family's unrelated pairs stay below the recall threshold.
+  A key without geometry (a memory stored before keys had it, or one built from RRVs
+  and positions alone) is matched as before, with h = 1 and the model's kernel, also
+  against a key that has it: the numbers of the sections above hold unchanged for it.
+  The loop closure's appearance bound weighs each pair by a · h (still ≥ q) and a
+  saccade's evidence is a · h times its relations, so both methods see geometry.
 
 The two recall methods (beyond the thesis: constants are ours, measured with
 ``onboard bench scenes``)
@@ -126,6 +194,12 @@ from typing import Any, Protocol
 import numpy as np
 
 __all__ = [
+    "DEFAULT_EXTENT_SIGMA_M",
+    "DEFAULT_PROBED_RRV_SCALE",
+    "DEFAULT_ROOM_CAP_M",
+    "DEFAULT_ROOM_SIGMA_M",
+    "PROBE_BLEND_RAD",
+    "PROBE_TURN_RAD",
     "LoopClosureMatcher",
     "RecallMethod",
     "RecallResult",
@@ -135,7 +209,12 @@ __all__ = [
     "SceneMatch",
     "SceneMetric",
     "SceneObject",
+    "aligned_extent",
+    "describe_objects",
     "match_scenes",
+    "object_geometry",
+    "probe_poses",
+    "rrv_as_probed",
 ]
 
 
@@ -168,16 +247,31 @@ def _load_assignment() -> Callable[..., tuple[np.ndarray, np.ndarray]]:
 
 linear_sum_assignment = _load_assignment()
 
+# Geometry of q (module docstring): measured with ``onboard bench scenes --twins``.
+DEFAULT_EXTENT_SIGMA_M = 0.02
+DEFAULT_ROOM_SIGMA_M = 0.025
+DEFAULT_ROOM_CAP_M = 0.1
+DEFAULT_PROBED_RRV_SCALE = 2.0
+
 # ------------------------------------------------------------------------------ keys
 
 
 @dataclass(frozen=True, slots=True)
 class SceneObject:
-    """One object of a scene as the obstruction domain describes it."""
+    """One object of a scene as the obstruction domain describes it.
+
+    ``extent_m`` and ``room_m`` (both or neither) are its geometry in the arena
+    (:func:`object_geometry`): what decides a plan besides what the object is.
+    """
 
     object_id: str
     rrv: np.ndarray  # (d,) reduced response vector in the recall model's PCA space
     xy_m: tuple[float, float]  # centre of mass, arena frame (+x across the frontier), m
+    # Half extents along x and y of the footprint turned to its aligned yaw, m.
+    extent_m: tuple[float, float] | None = None
+    # Free distance from the footprint to the walls on its −y and +y sides and to the
+    # start (−x) and goal (+x) regions, m.
+    room_m: tuple[float, float, float, float] | None = None
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -187,10 +281,13 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class SceneKey:
-    """A scene as eq. 3.1: its objects (RRV, position) and their ordered pairs.
+    """A scene as eq. 3.1: its objects (RRV, position) and their ordered pairs, and,
+    when known, each object's geometry in the arena (``extent_m``, ``room_m``).
 
     ``pair_index[p] = (a, b)`` and ``pair_offset_m[p] = xy_m[a] − xy_m[b]`` for the
-    n(n − 1) ordered pairs, a-major. Arrays are read-only.
+    n(n − 1) ordered pairs, a-major. ``extent_m`` (n, 2) and ``room_m`` (n, 4) are both
+    None for a key without geometry (one stored before keys had it, or built from RRVs
+    and positions alone). Arrays are read-only.
     """
 
     object_ids: tuple[str, ...]
@@ -198,9 +295,18 @@ class SceneKey:
     xy_m: np.ndarray  # (n, 2), m
     pair_index: np.ndarray = field(repr=False)  # (n(n−1), 2) int
     pair_offset_m: np.ndarray = field(repr=False)  # (n(n−1), 2), m
+    extent_m: np.ndarray | None = field(default=None, repr=False)  # (n, 2), m
+    room_m: np.ndarray | None = field(default=None, repr=False)  # (n, 4), m
 
     @classmethod
-    def from_arrays(cls, object_ids: Sequence[str], rrvs: np.ndarray, xy_m: np.ndarray) -> SceneKey:
+    def from_arrays(
+        cls,
+        object_ids: Sequence[str],
+        rrvs: np.ndarray,
+        xy_m: np.ndarray,
+        extent_m: np.ndarray | None = None,
+        room_m: np.ndarray | None = None,
+    ) -> SceneKey:
         ids = tuple(str(s) for s in object_ids)
         r = np.array(rrvs, dtype=float, ndmin=2)
         x = np.array(xy_m, dtype=float, ndmin=2)
@@ -214,23 +320,43 @@ class SceneKey:
             )
         if not (np.isfinite(r).all() and np.isfinite(x).all()):
             raise ValueError("scene RRVs and positions must be finite")
+        if (extent_m is None) != (room_m is None):
+            raise ValueError("a scene's geometry needs both extent_m and room_m, or neither")
+        ext = room = None
+        if extent_m is not None and room_m is not None:
+            ext = np.array(extent_m, dtype=float).reshape(-1, 2) if n else np.zeros((0, 2))
+            room = np.array(room_m, dtype=float).reshape(-1, 4) if n else np.zeros((0, 4))
+            if ext.shape != (n, 2) or room.shape != (n, 4):
+                raise ValueError(
+                    f"a scene of {n} objects needs extent_m (n, 2) and room_m (n, 4), "
+                    f"got {np.shape(extent_m)} and {np.shape(room_m)}"
+                )
+            if not (np.isfinite(ext).all() and np.isfinite(room).all()):
+                raise ValueError("scene extents and room must be finite")
+            if (ext < 0).any() or (room < 0).any():
+                raise ValueError("scene extents and room must be >= 0")
+            ext, room = _frozen(ext), _frozen(room)
         a, b = np.nonzero(~np.eye(n, dtype=bool))
         pairs = np.stack([a, b], axis=1).astype(np.int64).reshape(-1, 2)
         offsets = (x[a] - x[b]).reshape(-1, 2)
-        return cls(ids, _frozen(r), _frozen(x), _frozen(pairs), _frozen(offsets))
+        return cls(ids, _frozen(r), _frozen(x), _frozen(pairs), _frozen(offsets), ext, room)
 
     @classmethod
     def from_objects(cls, objects: Iterable[SceneObject]) -> SceneKey:
+        """The key of ``objects``; it has geometry when every object has it."""
         objs = list(objects)
         if not objs:
             return cls.from_arrays((), np.zeros((0, 0)), np.zeros((0, 2)))
         dims = {np.asarray(o.rrv).shape for o in objs}
         if len(dims) != 1 or len(next(iter(dims))) != 1:
             raise ValueError(f"scene objects must have RRVs of one shape (d,), got {dims}")
+        geometric = all(o.extent_m is not None and o.room_m is not None for o in objs)
         return cls.from_arrays(
             [o.object_id for o in objs],
             np.stack([np.asarray(o.rrv, dtype=float) for o in objs]),
             np.array([[float(o.xy_m[0]), float(o.xy_m[1])] for o in objs]),
+            np.array([o.extent_m for o in objs], dtype=float) if geometric else None,
+            np.array([o.room_m for o in objs], dtype=float) if geometric else None,
         )
 
     @property
@@ -241,31 +367,318 @@ class SceneKey:
     def dimensions(self) -> int:
         return int(self.rrvs.shape[1])
 
+    @property
+    def has_geometry(self) -> bool:
+        return self.extent_m is not None
+
     def objects(self) -> list[SceneObject]:
-        return [
-            SceneObject(oid, self.rrvs[i].copy(), (float(self.xy_m[i, 0]), float(self.xy_m[i, 1])))
-            for i, oid in enumerate(self.object_ids)
-        ]
+        out = []
+        for i, oid in enumerate(self.object_ids):
+            xy = (float(self.xy_m[i, 0]), float(self.xy_m[i, 1]))
+            if self.extent_m is None or self.room_m is None:
+                out.append(SceneObject(oid, self.rrvs[i].copy(), xy))
+                continue
+            e, r = self.extent_m[i], self.room_m[i]
+            out.append(
+                SceneObject(
+                    oid,
+                    self.rrvs[i].copy(),
+                    xy,
+                    (float(e[0]), float(e[1])),
+                    (float(r[0]), float(r[1]), float(r[2]), float(r[3])),
+                )
+            )
+        return out
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain JSON values (floats round-trip exactly through JSON)."""
-        return {
-            "objects": [
-                {"object_id": oid, "rrv": self.rrvs[i].tolist(), "xy_m": self.xy_m[i].tolist()}
-                for i, oid in enumerate(self.object_ids)
-            ]
-        }
+        """Plain JSON values (floats round-trip exactly through JSON). A key without
+        geometry is written as before keys had it."""
+        objs: list[dict[str, Any]] = []
+        for i, oid in enumerate(self.object_ids):
+            o: dict[str, Any] = {
+                "object_id": oid,
+                "rrv": self.rrvs[i].tolist(),
+                "xy_m": self.xy_m[i].tolist(),
+            }
+            if self.extent_m is not None and self.room_m is not None:
+                o["extent_m"] = self.extent_m[i].tolist()
+                o["room_m"] = self.room_m[i].tolist()
+            objs.append(o)
+        return {"objects": objs}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> SceneKey:
         objs = d["objects"]
         if not isinstance(objs, list) or not objs:
             raise ValueError("a stored scene needs a non-empty list 'objects'")
+        with_geometry = ["extent_m" in o or "room_m" in o for o in objs]
+        if any(with_geometry) and not all(with_geometry):
+            raise ValueError("either every stored object has extent_m and room_m, or none")
+        geometric = all(with_geometry)
         return cls.from_arrays(
             [o["object_id"] for o in objs],
             np.array([o["rrv"] for o in objs], dtype=float),
             np.array([o["xy_m"] for o in objs], dtype=float),
+            np.array([o["extent_m"] for o in objs], dtype=float) if geometric else None,
+            np.array([o["room_m"] for o in objs], dtype=float) if geometric else None,
         )
+
+
+# ------------------------------------------------------------ describing objects
+
+PROBE_TURN_RAD = math.radians(6.0)
+"""An object is probed turned this far either way from its aligned yaw (module docstring)."""
+PROBE_BLEND_RAD = math.radians(10.0)
+"""Within this of half-way between two aligned yaws, an object is probed in both and its
+RRV blended (module docstring)."""
+_UP_QUANTUM = 1e-6  # which way is up in the body frame, rounded to this
+_ANGLE_QUANTUM_RAD = 1e-6  # the aligned yaw of a footprint, rounded to this
+_QUARTER_RAD = math.pi / 2.0
+
+
+@dataclass(frozen=True)
+class _Alignment:
+    """How an object stands relative to its aligned yaws: its tilt, the aligned yaw of
+    its footprint at yaw 0 (``beta``), and the aligned yaws it is described at, each as
+    (quarter turns k, turn from its actual yaw to β + k·π/2, weight)."""
+
+    tilt_xyzw: tuple[float, float, float, float]
+    beta_rad: float
+    aligned: tuple[tuple[int, float, float], ...]
+
+
+def _alignment(placed: Any) -> _Alignment:
+    from onboard.geometry import quat_to_matrix
+
+    rot = quat_to_matrix(placed.orientation_xyzw)
+    up_key = tuple(int(v) for v in np.round(rot[2, :] / _UP_QUANTUM))
+    tilt = _tilt_xyzw(up_key)
+    yaw_rot = rot @ quat_to_matrix(tilt).T  # a rotation about the vertical
+    yaw = math.atan2(yaw_rot[1, 0], yaw_rot[0, 0])
+    beta = _aligned_yaw_rad(placed.spec, up_key)
+    turns = (yaw - beta) / _QUARTER_RAD
+    k = math.floor(turns + 0.5)
+    off = (turns - k) * _QUARTER_RAD  # [−π/4, π/4): how far from the nearest aligned yaw
+    edge = math.pi / 4.0 - PROBE_BLEND_RAD
+    if abs(off) <= edge:
+        return _Alignment(tilt, beta, ((k, -off, 1.0),))
+    far = min(0.5, (abs(off) - edge) / (2.0 * PROBE_BLEND_RAD))
+    side = 1 if off > 0 else -1
+    return _Alignment(
+        tilt, beta, ((k, -off, 1.0 - far), (k + side, -off + side * _QUARTER_RAD, far))
+    )
+
+
+def probe_poses(placed: Any) -> tuple[tuple[Any, float], ...]:
+    """The poses an object is probed in for its RRV, each with its weight (summing to 1).
+
+    ``placed`` is a :class:`~onboard.obstruction.world.PlacedObject` (anything with
+    ``spec``, ``position_m`` and ``orientation_xyzw``); the poses are copies of it at
+    its nearest aligned yaw turned by ±:data:`PROBE_TURN_RAD`, and within
+    :data:`PROBE_BLEND_RAD` of half-way between two aligned yaws, at both (weighted by
+    how near each is; module docstring). Turning an object about the vertical by less
+    than that leaves the poses as they are, bit for bit.
+    """
+    from dataclasses import replace
+
+    from onboard.geometry import quat_multiply
+
+    al = _alignment(placed)
+    out = []
+    for k, _, w in al.aligned:
+        k = (k + 1) % 4 - 1  # one representative per turn: −1, 0, 1, 2 quarters
+        for side in (-1.0, 1.0):
+            yaw = al.beta_rad + k * _QUARTER_RAD + side * PROBE_TURN_RAD
+            q = quat_multiply(_yaw_xyzw(yaw), al.tilt_xyzw)
+            out.append((replace(placed, orientation_xyzw=tuple(float(v) for v in q)), w / 2.0))
+    return tuple(out)
+
+
+def aligned_extent(placed: Any, footprint_xy: np.ndarray | None = None) -> tuple[float, float]:
+    """Half extents along x and y of the object's footprint turned to its aligned yaw
+    (weighted as :func:`probe_poses` weighs its poses): its size and which way it lies
+    across the corridor, whatever small turn it has."""
+    fp = np.asarray(placed.footprint() if footprint_xy is None else footprint_xy, dtype=float)
+    fp = fp - fp.mean(axis=0)
+    ex = ey = 0.0
+    for _, turn, w in _alignment(placed).aligned:
+        c, s = math.cos(turn), math.sin(turn)
+        r = fp @ np.array([[c, s], [-s, c]])
+        ex += w * float(np.ptp(r[:, 0])) / 2.0
+        ey += w * float(np.ptp(r[:, 1])) / 2.0
+    return ex, ey
+
+
+def rrv_as_probed(rrv_of: Callable[[Any], np.ndarray], placed: Any) -> np.ndarray:
+    """The RRV of ``placed`` for its scene key: ``rrv_of`` (e.g.
+    :meth:`onboard.obstruction.ebtts.SceneRRVs.rrv`) in its :func:`probe_poses`, weighted."""
+    poses = probe_poses(placed)
+    rrv = np.asarray(rrv_of(poses[0][0]), dtype=float) * poses[0][1]
+    for pose, w in poses[1:]:
+        rrv = rrv + np.asarray(rrv_of(pose), dtype=float) * w
+    return rrv
+
+
+def _yaw_xyzw(yaw_rad: float) -> tuple[float, float, float, float]:
+    return (0.0, 0.0, math.sin(yaw_rad / 2.0), math.cos(yaw_rad / 2.0))
+
+
+def _tilt_xyzw(up_key: tuple[int, ...]) -> tuple[float, float, float, float]:
+    """The smallest rotation that turns the body direction ``up_key`` (quantised) to the
+    world's +z: a tilt, with no turn about the vertical."""
+    up = np.asarray(up_key, dtype=float)
+    up = up / float(np.linalg.norm(up))
+    axis = np.array([up[1], -up[0], 0.0])  # up × z
+    s = float(np.linalg.norm(axis))
+    if s < 1e-12:
+        return (0.0, 0.0, 0.0, 1.0) if up[2] > 0 else (1.0, 0.0, 0.0, 0.0)
+    angle = math.atan2(s, float(up[2]))
+    k = axis / s
+    h = math.sin(angle / 2.0)
+    return (float(k[0]) * h, float(k[1]) * h, 0.0, math.cos(angle / 2.0))
+
+
+_aligned_cache: dict[tuple[Any, tuple[int, ...]], float] = {}
+
+
+def _aligned_yaw_rad(spec: Any, up_key: tuple[int, ...]) -> float:
+    """The turn in [−π/4, π/4) that lines up the least-area bounding rectangle of the
+    object's footprint (tilted by ``up_key``, yaw 0) with the arena's axes; 0 for a
+    sphere. Rounded to 1e-6 rad. Cached per (spec, tilt)."""
+    key = (spec, up_key)
+    if key in _aligned_cache:
+        return _aligned_cache[key]
+    beta = 0.0
+    if spec.kind != "sphere":
+        from onboard.geometry import quat_to_matrix
+        from onboard.obstruction.footprint import body_points
+
+        pts = (body_points(spec) @ quat_to_matrix(_tilt_xyzw(up_key)).T)[:, :2]
+        hull = _hull_2d(pts)
+        best_area = math.inf
+        for p0, p1 in zip(hull, np.roll(hull, -1, axis=0), strict=True):
+            ex, ey = float(p1[0] - p0[0]), float(p1[1] - p0[1])
+            if ex == 0.0 and ey == 0.0:
+                continue
+            a = -math.atan2(ey, ex)
+            c, sn = math.cos(a), math.sin(a)
+            r = hull @ np.array([[c, sn], [-sn, c]])
+            area = float(np.ptp(r[:, 0]) * np.ptp(r[:, 1]))
+            turn = (a + math.pi / 4.0) % _QUARTER_RAD - math.pi / 4.0
+            # Equal areas (within rounding) go to the smaller turn, so that a scaled copy
+            # of the shape gets the same answer.
+            if area < best_area * (1.0 - 1e-9) or (
+                area <= best_area * (1.0 + 1e-9) and abs(turn) < abs(beta)
+            ):
+                best_area = min(best_area, area)
+                beta = turn
+        beta = round(beta / _ANGLE_QUANTUM_RAD) * _ANGLE_QUANTUM_RAD
+        if abs(beta) < _ANGLE_QUANTUM_RAD:
+            beta = 0.0
+    if len(_aligned_cache) >= 4096:
+        _aligned_cache.clear()
+    _aligned_cache[key] = beta
+    return beta
+
+
+def _hull_2d(points: np.ndarray) -> np.ndarray:
+    """The convex hull of 2D points, counter-clockwise (monotone chain)."""
+    pts = sorted({(float(x), float(y)) for x, y in points})
+    if len(pts) < 3:
+        return np.array(pts, dtype=float).reshape(-1, 2)
+
+    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        out: list[tuple[float, float]] = []
+        for p in seq:
+            while len(out) >= 2:
+                (ax, ay), (bx, by) = out[-2], out[-1]
+                if (bx - ax) * (p[1] - ay) - (by - ay) * (p[0] - ax) > 0:
+                    break
+                out.pop()
+            out.append(p)
+        return out
+
+    lower, upper = half(pts), half(pts[::-1])
+    return np.array(lower[:-1] + upper[:-1], dtype=float)
+
+
+def object_geometry(
+    footprint_xy: np.ndarray, arena: Any
+) -> tuple[tuple[float, float], tuple[float, float, float, float]]:
+    """``extent_m`` and ``room_m`` of an object whose footprint is the convex polygon
+    ``footprint_xy`` (K, 2) in ``arena`` (an :class:`~onboard.obstruction.arena.Arena`:
+    its bounds, start and goal regions and walls).
+
+    extent: the half extents of the footprint's bounding box along x and y. room: how
+    far the footprint can move towards −y and +y before it meets a wall or the bounds
+    (exact for convex walls: the least vertical distance over the footprint's span of x
+    is at a corner of one of the two; 0 on the side of a wall it reaches into), and the
+    free distance along x from the start region to it and from it to the goal region (0
+    when they overlap).
+    """
+    fp = np.asarray(footprint_xy, dtype=float).reshape(-1, 2)
+    lo, hi = fp.min(axis=0), fp.max(axis=0)
+    extent = (float(hi[0] - lo[0]) / 2.0, float(hi[1] - lo[1]) / 2.0)
+    by0, by1 = float(arena.bounds[2]), float(arena.bounds[3])
+    walls = [np.asarray(w, dtype=float).reshape(-1, 2) for w in arena.walls]
+    xs = [float(lo[0]), float(hi[0]), *fp[:, 0].tolist()]
+    for w in walls:
+        xs += [float(x) for x in w[:, 0] if lo[0] < x < hi[0]]
+    xs_arr = np.unique(np.clip(np.asarray(xs), lo[0], hi[0]))
+    f_lo, f_hi = _vertical_span(fp, xs_arr)
+    down = f_lo - by0
+    up = by1 - f_hi
+    for w in walls:
+        w_lo, w_hi = _vertical_span(w, xs_arr)
+        hit = np.isfinite(w_lo)
+        # A wall is on the side of its middle; one the footprint reaches into leaves 0.
+        above = hit & (w_lo + w_hi >= f_lo + f_hi)
+        below = hit & ~above
+        up = np.where(above, np.minimum(up, w_lo - f_hi), up)
+        down = np.where(below, np.minimum(down, f_lo - w_hi), down)
+    up_m = max(0.0, float(np.nanmin(up)))
+    down_m = max(0.0, float(np.nanmin(down)))
+    back_m = max(0.0, float(lo[0]) - float(arena.start[1]))
+    ahead_m = max(0.0, float(arena.goal[0]) - float(hi[0]))
+    return extent, (down_m, up_m, back_m, ahead_m)
+
+
+def _vertical_span(poly: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest and highest y of the convex polygon ``poly`` on each vertical line x ∈
+    ``xs`` (NaN where the line misses it)."""
+    p, q = poly, np.roll(poly, -1, axis=0)
+    x = xs[:, None]
+    x0, x1 = np.minimum(p[:, 0], q[:, 0])[None, :], np.maximum(p[:, 0], q[:, 0])[None, :]
+    dx = (q[:, 0] - p[:, 0])[None, :]
+    on = (x >= x0 - 1e-12) & (x <= x1 + 1e-12)
+    flat = np.abs(dx) < 1e-15
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(flat, 0.0, (x - p[None, :, 0]) / np.where(flat, 1.0, dx))
+    y = p[None, :, 1] + np.clip(t, 0.0, 1.0) * (q[None, :, 1] - p[None, :, 1])
+    y_other = np.where(flat, q[None, :, 1], y)  # a vertical edge spans both its ends
+    y_lo = np.where(on, np.minimum(y, y_other), np.inf).min(axis=1)
+    y_hi = np.where(on, np.maximum(y, y_other), -np.inf).max(axis=1)
+    miss = ~np.isfinite(y_lo)
+    return np.where(miss, np.nan, y_lo), np.where(miss, np.nan, y_hi)
+
+
+def describe_objects(
+    object_ids: Sequence[str],
+    rrvs: Sequence[np.ndarray],
+    placed: Sequence[Any],
+    arena: Any,
+) -> list[SceneObject]:
+    """The scene objects of a key with geometry: each object's id and RRV (as probed:
+    :func:`rrv_as_probed`), and where ``placed`` (PlacedObjects, in the same order) has
+    it in ``arena``: its centre of mass, extent and room (:func:`object_geometry`)."""
+    out = []
+    for oid, rrv, o in zip(object_ids, rrvs, placed, strict=True):
+        fp = o.footprint()
+        _, room = object_geometry(fp, arena)
+        extent = aligned_extent(o, fp)
+        xy = (float(o.position_m[0]), float(o.position_m[1]))
+        out.append(SceneObject(str(oid), np.asarray(rrv, dtype=float), xy, extent, room))
+    return out
 
 
 # --------------------------------------------------------------------------- metric
@@ -273,15 +686,31 @@ class SceneKey:
 
 @dataclass(frozen=True, kw_only=True)
 class SceneMetric:
-    """The scales of q(s, m) (module docstring)."""
+    """The scales of q(s, m) (module docstring).
+
+    The geometry scales (``extent_sigma_m``, ``room_sigma_m``, ``room_cap_m``) are not
+    written by :meth:`to_dict`: a memory file's metric holds the first four, and every
+    metric read from one takes these defaults.
+    """
 
     rrv_scale: float  # RRV distance at which two objects' similarity is 1/2 (model's)
     position_sigma_m: float = 0.05  # std of the position-agreement Gaussian, m
     match_min: float = 0.1  # combined object similarity below which a pair is unmatched
     anchors_per_object: int = 2  # translation hypotheses proposed per memory object
+    extent_sigma_m: float = DEFAULT_EXTENT_SIGMA_M  # std of the extent agreement, m
+    room_sigma_m: float = DEFAULT_ROOM_SIGMA_M  # std of the room agreement, m
+    room_cap_m: float = DEFAULT_ROOM_CAP_M  # room beyond this counts as this much, m
+    probed_rrv_scale: float = DEFAULT_PROBED_RRV_SCALE  # κ of keys with geometry
 
     def __post_init__(self) -> None:
-        for name in ("rrv_scale", "position_sigma_m"):
+        for name in (
+            "rrv_scale",
+            "position_sigma_m",
+            "extent_sigma_m",
+            "room_sigma_m",
+            "room_cap_m",
+            "probed_rrv_scale",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
@@ -299,9 +728,38 @@ class SceneMetric:
         """a from squared RRV distances: the recall model's 1 / (1 + (d / ρ)²)."""
         return 1.0 / (1.0 + np.maximum(d2, 0.0) / (self.rrv_scale * self.rrv_scale))
 
+    def probed_scales(self, rrvs: np.ndarray) -> np.ndarray:
+        """max(ρ, ‖r‖) per RRV of a key with geometry (module docstring)."""
+        r = np.asarray(rrvs, dtype=float).reshape(len(rrvs), -1)
+        return np.maximum(self.rrv_scale, np.sqrt(np.einsum("ij,ij->i", r, r)))
+
+    def probed_similarity_sq(
+        self, d2: np.ndarray, scales_a: np.ndarray, scales_b: np.ndarray
+    ) -> np.ndarray:
+        """a between the objects of keys with geometry from squared RRV distances and the
+        objects' :meth:`probed_scales`: 1 / (1 + (d / κ·min(s_a, s_b))²)."""
+        s = self.probed_rrv_scale * np.minimum(scales_a[:, None], scales_b[None, :])
+        return 1.0 / (1.0 + np.maximum(d2, 0.0) / (s * s))
+
     def position_agreement_sq(self, e2: np.ndarray) -> np.ndarray:
         """g from squared position residuals (m²): exp(−e² / 2σ²)."""
         return np.exp(-e2 / (2.0 * self.position_sigma_m**2))
+
+    def geometry_agreement(
+        self,
+        extent_a: np.ndarray,
+        room_a: np.ndarray,
+        extent_b: np.ndarray,
+        room_b: np.ndarray,
+    ) -> np.ndarray:
+        """h between every object of a (n, ·) and of b (m, ·): (n, m), the agreement of
+        their extents and of their room capped at ``room_cap_m`` (module docstring)."""
+        de = _sq_dists(np.asarray(extent_a, float), np.asarray(extent_b, float))
+        cap = self.room_cap_m
+        ra = np.minimum(np.asarray(room_a, float), cap)
+        rb = np.minimum(np.asarray(room_b, float), cap)
+        dr = _sq_dists(ra, rb)
+        return np.exp(-0.5 * (de / self.extent_sigma_m**2 + dr / self.room_sigma_m**2))
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -318,6 +776,10 @@ class SceneMetric:
             position_sigma_m=float(d.get("position_sigma_m", 0.05)),
             match_min=float(d.get("match_min", 0.1)),
             anchors_per_object=int(d.get("anchors_per_object", 2)),
+            extent_sigma_m=float(d.get("extent_sigma_m", DEFAULT_EXTENT_SIGMA_M)),
+            room_sigma_m=float(d.get("room_sigma_m", DEFAULT_ROOM_SIGMA_M)),
+            room_cap_m=float(d.get("room_cap_m", DEFAULT_ROOM_CAP_M)),
+            probed_rrv_scale=float(d.get("probed_rrv_scale", DEFAULT_PROBED_RRV_SCALE)),
         )
 
 
@@ -348,8 +810,17 @@ def match_scenes(query: SceneKey, memory: SceneKey, metric: SceneMetric) -> Scen
     n, m = query.n_objects, memory.n_objects
     if n == 0 or m == 0:
         return _EMPTY_MATCH
-    a = metric.object_similarity_sq(_sq_dists(query.rrvs, memory.rrvs))  # (n, m)
     work = n * m
+    if query.has_geometry and memory.has_geometry:
+        # What the objects are and how they stand in the arena: h ≤ 1 (module docstring).
+        a = metric.probed_similarity_sq(
+            _sq_dists(query.rrvs, memory.rrvs),
+            metric.probed_scales(query.rrvs),
+            metric.probed_scales(memory.rrvs),
+        ) * metric.geometry_agreement(query.extent_m, query.room_m, memory.extent_m, memory.room_m)
+        work += n * m
+    else:
+        a = metric.object_similarity_sq(_sq_dists(query.rrvs, memory.rrvs))  # (n, m)
     # offsets[i, j]: the translation under which memory object j lands on query object i.
     offsets = query.xy_m[:, None, :] - memory.xy_m[None, :, :]  # (n, m, 2)
 
@@ -430,6 +901,10 @@ class SceneIndex:
     starts: np.ndarray = field(repr=False)  # (M,)
     sizes: np.ndarray = field(repr=False)  # (M,)
     sq_norms: np.ndarray = field(repr=False)  # (M_obj,) ‖rrv‖²
+    # Geometry of the objects of memories that have it (rows of the others are 0).
+    extent_m: np.ndarray = field(repr=False)  # (M_obj, 2)
+    room_m: np.ndarray = field(repr=False)  # (M_obj, 4)
+    has_geometry: np.ndarray = field(repr=False)  # (M_obj,) bool
 
     @classmethod
     def build(cls, items: Iterable[tuple[str, SceneKey]]) -> SceneIndex:
@@ -452,6 +927,9 @@ class SceneIndex:
             rrvs, xy = np.zeros((0, 0)), np.zeros((0, 2))
         owner = np.repeat(np.arange(len(keys)), sizes)
         sq = np.einsum("ij,ij->i", rrvs, rrvs) if keys else np.zeros(0)
+        ext = [k.extent_m if k.extent_m is not None else np.zeros((k.n_objects, 2)) for k in keys]
+        room = [k.room_m if k.room_m is not None else np.zeros((k.n_objects, 4)) for k in keys]
+        geo = [np.full(k.n_objects, k.has_geometry) for k in keys]
         return cls(
             tuple(ids),
             tuple(keys),
@@ -461,6 +939,9 @@ class SceneIndex:
             _frozen(starts),
             _frozen(sizes),
             _frozen(sq),
+            _frozen(np.concatenate(ext) if keys else np.zeros((0, 2))),
+            _frozen(np.concatenate(room) if keys else np.zeros((0, 4))),
+            _frozen(np.concatenate(geo) if keys else np.zeros(0, dtype=bool)),
         )
 
     def __len__(self) -> int:
@@ -471,6 +952,24 @@ class SceneIndex:
         r = np.asarray(rrvs, dtype=float)
         d2 = np.einsum("ij,ij->i", r, r)[:, None] + self.sq_norms[None, :] - 2.0 * (r @ self.rrvs.T)
         return metric.object_similarity_sq(d2)
+
+    def object_similarity_to(
+        self, query: SceneKey, metric: SceneMetric, rows: slice | None = None
+    ) -> np.ndarray:
+        """a · h between query objects (``rows`` of them, default all) and every memory
+        object: (n, M_obj); h = 1 where the query or the memory has no geometry."""
+        rows = slice(None) if rows is None else rows
+        a = self.similarity_to(query.rrvs[rows], metric)
+        if query.extent_m is None or query.room_m is None or not self.has_geometry.any():
+            return a
+        r = query.rrvs[rows]
+        d2 = np.einsum("ij,ij->i", r, r)[:, None] + self.sq_norms[None, :] - 2.0 * (r @ self.rrvs.T)
+        probed = metric.probed_similarity_sq(
+            d2, metric.probed_scales(r), metric.probed_scales(self.rrvs)
+        ) * metric.geometry_agreement(
+            query.extent_m[rows], query.room_m[rows], self.extent_m, self.room_m
+        )
+        return np.where(self.has_geometry[None, :], probed, a)
 
 
 MemoriesLike = SceneIndex | Mapping[str, SceneKey] | Sequence[_Keyed]
@@ -510,7 +1009,7 @@ class LoopClosureMatcher:
 
     def appearance_bounds(self, query: SceneKey, index: SceneIndex) -> np.ndarray:
         """B(m) ≥ q(query, m) for every memory (module docstring)."""
-        a = index.similarity_to(query.rrvs, self.metric)  # (n, M_obj)
+        a = index.object_similarity_to(query, self.metric)  # (n, M_obj)
         a = np.where(a >= self.metric.match_min, a, 0.0)
         col = np.add.reduceat(a.max(axis=0), index.starts)  # Σ_j max_i a, per memory
         row = np.maximum.reduceat(a, index.starts, axis=1).sum(axis=0)  # Σ_i max_j a
@@ -613,7 +1112,7 @@ class SaccadeRecall:
         self_index = np.arange(n_obj)
         work, fired, u = 0, False, np.zeros(n_mem)
         for t, i in enumerate(order):
-            score = index.similarity_to(query.rrvs[i : i + 1], metric)[0]
+            score = index.object_similarity_to(query, metric, slice(i, i + 1))[0]
             work += n_obj
             if matched:
                 # Relations to earlier fixations: pair (i, i_s) against the memory's pair
