@@ -30,8 +30,28 @@ What ``onboard plan``, ``onboard bench obstruction`` and the daemon all do, in o
 4. search (UCT, TTS or EBTTS, :mod:`onboard.planning`) within the budgets, on the
    session's clock;
 5. imagine the plan from the start to predict where it leaves the objects;
-6. with ``remember_into``, offer the solved plan's scenes to that memory
-   (:func:`~onboard.obstruction.ebtts.remember_plan`).
+6. with ``prune`` (on by default), make the plan minimal: drop every push without which
+   the plan, imagined again from the start, still reaches utility ≥ 1 (below);
+7. with ``remember_into``, offer the solved plan's scenes to that memory
+   (:func:`~onboard.obstruction.ebtts.remember_plan`; the plan as pruned).
+
+**Minimal plans** (a plan holds no push whose removal still reaches the goal in the
+imagination). A search's plan is the path to the best node it found, and that path may
+hold pushes the goal does not need: a plank pushed twice, an object pushed that was not
+in the way, a push a transplanted subtree left in. When the plan, imagined from the
+scene, reaches utility ≥ 1, each push is tried away in turn, from the last to the first:
+the rest of the plan is imagined again from the scene (in the session's imagination,
+after the search), and the removal is kept when every remaining push can still be
+reached, the plan ends at utility ≥ 1 and it drives no more than ``budget_m``. Passes
+repeat until one removes nothing, so no single push of the result can be dropped. The
+order is fixed, so a plan is pruned the same way every time. The predicted states and
+utilities are those of the pruned plan as its last check imagined it, its resources the
+metres that imagination drove; :attr:`PlanResult.pruned_pushes` says how many pushes
+went (a plan that is already minimal is returned as it was found). The imagined pushes
+of pruning are not counted in ``imagined_pushes`` (the search's), and take at most
+n(n − 1) pushes a pass for a plan of n. A plan that does not reach the goal as
+imagined is not pruned. ``PlanRequest(prune=False)`` returns the search's plan, so a
+benchmark can measure both.
 
 The result, :class:`PlanResult`, holds all of it typed; :meth:`PlanResult.to_dict` is
 the plan document (``onboard plan --json``/``--out``; ``sim-hw execute`` reads it).
@@ -123,6 +143,8 @@ class PlanRequest:
 
     Budgets: ``budget_s`` seconds on the session's clock and/or ``iterations``
     (whichever ends first; at least one); ``budget_m`` the metres a plan may drive.
+    ``prune`` (default on) drops the pushes a solved plan does not need (the module
+    docstring: Minimal plans); off, the result is the search's plan as found.
     ``memory`` is recalled from (EBTTS only); ``remember_into`` learns the solution
     (it may be the same memory), its memories named ``{memory_id}#{k}``.
     ``guidance`` is the form of EBTTS (:data:`GUIDANCES`, the module docstring); it
@@ -146,6 +168,7 @@ class PlanRequest:
     include_tree: bool = False  # the search tree's JSON export in the result
     search_config: SearchConfig = OBSTRUCTION_SEARCH
     robots: int = 1  # how many of the scene's robots (its first start poses) plan together
+    prune: bool = True  # drop the pushes a solved plan does not need (Minimal plans)
 
     def check(self) -> None:
         """PlanRequestError naming the first invalid field."""
@@ -276,6 +299,8 @@ class PlanResult:
     # pushes.
     action_robots: tuple[tuple[int, ...], ...] = ()
     joint_objects: tuple[int, ...] = ()
+    # With ``prune``: how many pushes of the search's plan were dropped (Minimal plans).
+    pruned_pushes: int = 0
 
     @property
     def scene(self) -> ObstructionScene:
@@ -303,6 +328,7 @@ class PlanResult:
                 for a in self.actions
             ],
             "imagined_pushes": self.imagined_pushes,
+            "pruned_pushes": self.pruned_pushes,
             "wall_s": round(self.wall_s, 3),
             "probe_s": round(self.probe_s, 3),
             "stats": self.stats.to_json(),
@@ -321,6 +347,62 @@ class PlanResult:
         if self.remembered is not None:
             doc["remembered"] = list(self.remembered)
         return doc
+
+
+@dataclass(frozen=True)
+class _Replay:
+    """A plan imagined from the scene: the state, utility and robots after each push."""
+
+    states: tuple[ImaginedState, ...]
+    utilities: tuple[float, ...]
+    robots: tuple[tuple[int, ...], ...]  # who made each push (empty: not reached)
+    utility: float  # after the last push (the scene's with no push)
+    drive_m: float  # metres driven, to the approach poses and while pushing
+    all_reached: bool  # every push's approach pose could be reached
+
+    @classmethod
+    def of(
+        cls, im: Imagination, s0: ImaginedState, u0: float, actions: tuple[PushAction, ...]
+    ) -> _Replay:
+        state, states, utilities, who, drive_m, reached = s0, [], [], [], 0.0, True
+        for a in actions:
+            pushed = im.push(state, a)
+            state = pushed.state
+            states.append(state)
+            utilities.append(im.utility(state).score)
+            who.append(pushed.robots)
+            drive_m += pushed.drive_m + pushed.push_m
+            reached = reached and pushed.reached
+        return cls(
+            tuple(states),
+            tuple(utilities),
+            tuple(who),
+            utilities[-1] if utilities else u0,
+            drive_m,
+            reached,
+        )
+
+
+def _minimal(
+    im: Imagination,
+    s0: ImaginedState,
+    u0: float,
+    actions: tuple[PushAction, ...],
+    replay: _Replay,
+    budget_m: float,
+) -> tuple[tuple[PushAction, ...], _Replay]:
+    """``actions`` without the pushes the goal does not need (the module docstring:
+    Minimal plans), and the replay of what is left."""
+    plan = actions
+    removed = True
+    while removed:
+        removed = False
+        for i in range(len(plan) - 1, -1, -1):
+            shorter = plan[:i] + plan[i + 1 :]
+            tried = _Replay.of(im, s0, u0, shorter)
+            if tried.all_reached and tried.utility >= 1.0 and tried.drive_m <= budget_m:
+                plan, replay, removed = shorter, tried, True
+    return plan, replay
 
 
 def _state_doc(state: ImaginedState) -> dict[str, Any]:
@@ -412,18 +494,15 @@ class PlanningSession:
                 clock=self.clock.now_s,
             )
             search_pushes = im.pushes
+            actions = tuple(out.plan.actions)
             # The plan replayed from the scene: the state and utility after each push.
-            state, states, utilities, who = s0, [], [], []
-            for a in out.plan.actions:
-                pushed = im.push(state, a)
-                state = pushed.state
-                states.append(state)
-                utilities.append(im.utility(state).score)
-                who.append(pushed.robots)
-            final_u = utilities[-1] if utilities else u0
+            replay = _Replay.of(im, s0, u0, actions)
+            pruned = 0
+            if rq.prune and out.plan.reaches_goal and replay.utility >= 1.0:
+                actions, replay = _minimal(im, s0, u0, actions, replay, rq.budget_m)
+                pruned = len(out.plan.actions) - len(actions)
         wall_s = watch.elapsed_s
         after = (experience.recalls, experience.hits) if experience is not None else (0, 0)
-        actions = tuple(out.plan.actions)
         remembered = None
         if rq.remember_into is not None:
             remembered = tuple(
@@ -444,12 +523,12 @@ class PlanningSession:
             actions=actions,
             reaches_goal=bool(out.plan.reaches_goal),
             initial_state=s0,
-            predicted_state=state,
-            predicted_states=tuple(states),
-            predicted_utilities=tuple(utilities),
+            predicted_state=replay.states[-1] if replay.states else s0,
+            predicted_states=replay.states,
+            predicted_utilities=replay.utilities,
             initial_utility=u0,
-            predicted_utility=final_u,
-            resources_used_m=out.plan.resources_used,
+            predicted_utility=replay.utility,
+            resources_used_m=replay.drive_m if pruned else out.plan.resources_used,
             imagined_pushes=search_pushes,
             stats=out.stats,
             wall_s=wall_s,
@@ -459,8 +538,9 @@ class PlanningSession:
             tree=out.tree if rq.include_tree else None,
             recalls_run=after[0] - before[0],
             recalls_cached=after[1] - before[1],
-            action_robots=tuple(who) if rq.robots > 1 else (),
+            action_robots=replay.robots if rq.robots > 1 else (),
             joint_objects=domain.joint_objects,
+            pruned_pushes=pruned,
         )
 
     def _provider(
